@@ -133,8 +133,9 @@ def explicit_rhs(x, dx, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, 
 
     ``dx[0:N]`` is zero (carried by the blocks); ``dx[N:2N]`` is the modal
     force over the inertia plus the frozen axial terms; the absorber and
-    wake entries are their full derivatives. ``acc`` receives the full modal
-    accelerations ``y''`` (used by the wake's acceleration coupling).
+    wake entries are their full derivatives (of ``q`` and of the wake
+    momentum ``p = q' - delta_w eta_t``). ``acc`` receives the full modal
+    accelerations ``y''``.
     ``work`` needs ``max(M, N)`` entries.
     """
     inv_m = sc[S_INV_MASS]
@@ -195,18 +196,23 @@ def explicit_rhs(x, dx, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, 
         # the explicit part hands them back: f(x) - A x.
         dx[N + n] = fn + (s_add[n] * x[n] + g_add[n] * x[N + n]) * inv_m
         acc[n] = fn - (modal[M_OMEGA_SQ, n] * x[n] + modal[M_LIN_DAMP, n] * x[N + n]) * inv_m
-    # Wake: van der Pol oscillators forced by the local beam acceleration.
+    # Wake: van der Pol oscillators with acceleration coupling, integrated in
+    # the momentum p_j = q_j' - delta_w eta_t(xi_j). Then
+    #   q_j' = p_j + delta_w eta_t(xi_j),  p_j' = -lam Ws (q_j**2 - 1) q_j' - Ws**2 q_j,
+    # which needs beam velocities only: feeding the stiff modal accelerations
+    # (~ Omega_n**2 y_n at the stage values) into an explicit equation would
+    # cost the scheme its accuracy.
     Ws = sc[S_W0] * u
     wdamp = sc[S_LAM] * Ws
     dw = sc[S_DELTA_W]
     for j in range(Nw):
         q = x[qi + j]
-        qd = x[qi + Nw + j]
-        a = 0.0
+        vj = 0.0
         for n in range(N):
-            a += P[j, n] * acc[n]
+            vj += P[j, n] * x[N + n]
+        qd = x[qi + Nw + j] + dw * vj
         dx[qi + j] = qd
-        dx[qi + Nw + j] = -wdamp * (q * q - 1.0) * qd - Ws * Ws * q + dw * a
+        dx[qi + Nw + j] = -wdamp * (q * q - 1.0) * qd - Ws * Ws * q
 
 
 @njit(cache=True)

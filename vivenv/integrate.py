@@ -17,9 +17,11 @@ from .model import Assembled, assemble, midspan_displacement, stroke
 from .params import SystemParams
 
 #: Default integration step (dimensionless time). With the exact linear
-#: blocks the step is limited by accuracy, not stability: at 2e-3 the
-#: midspan response of the default system agrees with ``solve_ivp``
-#: (rtol 1e-10) to better than 1e-4 relative (``tests/test_integrator.py``).
+#: blocks the step is limited by accuracy, not stability (runs stay bounded
+#: up to dt = 0.02). At 2e-3 the midspan response of the default system over
+#: 20 time units (~28 periods) agrees with ``solve_ivp`` (DOP853, rtol 1e-10)
+#: to 1.6e-4 of its amplitude with the absorber and 1e-5 without
+#: (``tests/test_integrator.py``).
 DEFAULT_DT = 2.0e-3
 
 #: Default initial wake perturbation (the beam and absorber start at rest).

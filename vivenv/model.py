@@ -7,9 +7,12 @@ uniform variable (``"uniform"``). See ``docs/model.md`` section 3.
 
 State layout (a flat float64 vector of length ``2 N + 2 + 2 N_w``)::
 
-    [ y_1..y_N | y_1'..y_N' | zeta | zeta' | q_1..q_Nw | q_1'..q_Nw' ]
+    [ y_1..y_N | y_1'..y_N' | zeta | zeta' | q_1..q_Nw | p_1..p_Nw ]
 
-``zeta`` and ``zeta'`` stay at zero when there is no absorber.
+``zeta`` and ``zeta'`` stay at zero when there is no absorber. The wake is
+carried by ``q_j`` and its momentum ``p_j = q_j' - delta_w eta_t(xi_j)``
+(so the right-hand side needs no beam acceleration); ``wake_rate`` gives
+``q_j'``.
 """
 
 from __future__ import annotations
@@ -164,6 +167,12 @@ def assemble(params: SystemParams) -> Assembled:
 def midspan_displacement(asm: Assembled, states: np.ndarray) -> np.ndarray:
     """``eta(1/2)`` of one state ``(n,)`` or many ``(..., n)``."""
     return states[..., asm.sl_y] @ asm.modal[M_PHI_MID]
+
+
+def wake_rate(asm: Assembled, states: np.ndarray) -> np.ndarray:
+    """``q_j' = p_j + delta_w eta_t(xi_j)``, shape ``(..., Nw)``."""
+    v = states[..., asm.sl_v]
+    return states[..., asm.sl_qd] + asm.params.delta_w * (v @ asm.P.T)
 
 
 def stroke(asm: Assembled, states: np.ndarray) -> np.ndarray:

@@ -88,7 +88,7 @@ class SystemParams:
     xi_tmd: float = 0.5
     m_a: float = math.pi / (4.0 * DEFAULT_MASS_RATIO)
     n_modes: int = 10
-    n_wake: int = 16
+    n_wake: int = 32
     wake: str = "distributed"
     nonlinearity: str = "local"
     absorber: str = "tmd"

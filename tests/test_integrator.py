@@ -1,0 +1,168 @@
+"""The fast integrator against solve_ivp, its order, energy, and failure handling."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from vivenv import DEFAULT_DT, SimulationDiverged, Simulator, SystemParams, reference_solve
+from vivenv import _kernels as K
+from vivenv.model import assemble, mechanical_energy, wake_rate
+
+
+def _rel_err(a, b):
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+@pytest.mark.parametrize("absorber, tol", [("tmd", 3e-4), ("none", 3e-5)])
+def test_default_step_matches_solve_ivp(absorber, tol):
+    """Default system, default step: the midspan response tracks DOP853 at rtol 1e-10."""
+    p = SystemParams(absorber=absorber)
+    fast = Simulator(p).simulate(20.0, 1.0, sample_dt=0.1)
+    ref = reference_solve(p, 20.0, 1.0, fast.states[0], fast.t)
+    assert _rel_err(fast.midspan, ref.midspan) < tol
+    assert _rel_err(fast.stroke + fast.midspan, ref.stroke + ref.midspan) < 10 * tol
+
+
+def _order(p, u, dts, duration, observable):
+    ref = Simulator(p, dts[-1] / 8).simulate(duration, u, sample_dt=duration / 40)
+    errs = []
+    for dt in dts:
+        tr = Simulator(p, dt).simulate(duration, u, sample_dt=duration / 40)
+        errs.append(_rel_err(observable(tr), observable(ref)))
+    return np.log2(np.array(errs[:-1]) / np.array(errs[1:])), errs
+
+
+def test_fourth_order_on_a_nonstiff_system():
+    """Few, lightly damped modes with wake and absorber: the classical order 4."""
+    p = SystemParams(n_modes=3, n_wake=4, mu=1e-4, gamma=1e-4 * 784)
+    orders, _ = _order(p, 1.0, [0.02, 0.01, 0.005], 4.0, lambda tr: tr.states)
+    assert np.all(orders > 3.7), orders
+
+
+def test_order_on_the_stiff_default_system():
+    """Kelvin-Voigt makes the high modes stiff. The midspan response converges at
+    order 3 in the asymptotic range (2.5 between dt = 4e-3 and 2e-3): Lawson
+    schemes lose order in the fast, overdamped components, which carry almost
+    no displacement."""
+    orders, errs = _order(SystemParams(), 1.0, [0.004, 0.002, 0.001], 8.0, lambda tr: tr.midspan)
+    assert orders[0] > 2.3 and orders[1] > 2.8, (orders, errs)
+
+
+@pytest.mark.parametrize("nonlinearity", ["local", "stretching"])
+def test_energy_is_conserved_without_damping_and_forcing(nonlinearity):
+    p = SystemParams(mu=0.0, gamma=0.0, c=0.0, c_D=0.0, c_L=0.0, nonlinearity=nonlinearity)
+    drifts = []
+    for dt in (1e-3, 5e-4):
+        sim = Simulator(p, dt)
+        x = sim.initial_state()
+        x[0], x[1], x[2], x[sim.asm.i_z] = 0.05, 0.02, -0.01, 0.03
+        e0 = mechanical_energy(sim.asm, x)
+        tr = sim.simulate(10.0, 1.0, x0=x, sample_dt=0.1)
+        e = np.array([mechanical_energy(sim.asm, s) for s in tr.states])
+        drifts.append(np.max(np.abs(e - e0)) / e0)
+    # The nonlinear energy is a large share at this amplitude: the check is not vacuous.
+    lin = p.replace(nonlinearity="none")
+    assert mechanical_energy(sim.asm, x) > 1.2 * mechanical_energy(assemble(lin), x)
+    assert drifts[0] < 2e-4 and drifts[1] < drifts[0] / 8, drifts
+
+
+def test_damped_energy_decreases_monotonically():
+    p = SystemParams(c_L=0.0)
+    sim = Simulator(p)
+    x = sim.initial_state(q0=0.0)
+    x[0] = 0.05
+    tr = sim.simulate(5.0, 1.0, x0=x, sample_dt=0.02)
+    e = np.array([mechanical_energy(sim.asm, s) for s in tr.states])
+    assert np.all(np.diff(e) < 1e-12) and e[-1] < 0.5 * e[0]
+
+
+def test_expm2_matches_scipy_for_all_regimes():
+    from scipy.linalg import expm
+
+    out = np.zeros((4, 1))
+    for a21, a22 in [(-97.4, -0.5), (-9.7e5, -4.9e3), (-6e9, -3e7), (-4.0, -4.0), (-1.0, 0.3)]:
+        for h in (1e-3, 2e-3, 1.0e-1):
+            K.expm2(0.0, 1.0, a21, a22, h, out, 0)
+            ref = expm(h * np.array([[0.0, 1.0], [a21, a22]]))
+            assert np.allclose(out[:, 0], ref.ravel(), rtol=1e-9, atol=1e-12), (a21, a22, h)
+
+
+_PYFUNC_SCRIPT = """
+import json, sys, numpy as np
+from vivenv import Simulator, SystemParams
+p = SystemParams(n_modes=3, n_wake=3)
+sim = Simulator(p)
+x = sim.initial_state()
+x[0] = 0.03
+stats = sim.advance(x, 25, 1.0, c=0.7, Fa=0.01)
+print(json.dumps({"x": x.tolist(), "stats": stats.tolist()}))
+"""
+
+
+def test_compiled_kernel_equals_pure_python():
+    """The same 25 steps with NUMBA_DISABLE_JIT=1 (the kernels' .py_func) agree to rounding."""
+    runs = []
+    for disable in ("0", "1"):
+        env = dict(os.environ, NUMBA_DISABLE_JIT=disable)
+        out = subprocess.run([sys.executable, "-c", _PYFUNC_SCRIPT], env=env,
+                             capture_output=True, text=True, check=True)
+        runs.append(json.loads(out.stdout))
+    np.testing.assert_allclose(runs[0]["x"], runs[1]["x"], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(runs[0]["stats"], runs[1]["stats"], rtol=1e-12, atol=1e-15)
+
+
+def test_full_rhs_py_func_matches_compiled():
+    p = SystemParams(n_modes=4, n_wake=5)
+    sim = Simulator(p)
+    a = sim.asm
+    x = np.random.default_rng(0).normal(scale=0.02, size=sim.n_state)
+    dx = np.empty_like(x)
+    dx_py = np.empty_like(x)
+    args = (a.modal, a.P, a.L, a.D1, a.wq, a.scalars, 1.1, 0.8, 0.05, sim._ws)
+    K.full_rhs(x, dx, *args)
+    K.full_rhs.py_func(x, dx_py, *args)
+    np.testing.assert_allclose(dx, dx_py, rtol=1e-12, atol=1e-14)
+
+
+def test_wake_momentum_is_consistent_with_wake_rate():
+    """q' from the momentum variable equals the time derivative of q."""
+    sim = Simulator(SystemParams())
+    tr = sim.simulate(5.0, 1.0, sample_dt=DEFAULT_DT)
+    q = tr.wake
+    dq = np.gradient(q, tr.t, axis=0)[5:-5]
+    # np.gradient is second order: (omega dt)**2 / 6 ~ 5e-5; a missing coupling term would be O(1)
+    assert _rel_err(wake_rate(sim.asm, tr.states)[5:-5], dq) < 1e-3
+
+
+def test_divergence_is_reported_not_returned():
+    sim = Simulator(SystemParams(), dt=0.5)
+    x = sim.initial_state()
+    x[0] = 0.05
+    with pytest.raises(SimulationDiverged, match="non-finite after step"):
+        sim.advance(x, 2000, 1.0, c=50.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(u=float("nan")), r"flow speed u must be finite and >= 0, got nan"),
+        (dict(u=-1.0), r"flow speed u must be finite and >= 0, got -1.0"),
+        (dict(u=1.0, c=-0.1), r"damping c must be finite and >= 0, got -0.1"),
+        (dict(u=1.0, Fa=float("inf")), r"actuator force Fa must be finite, got inf"),
+    ],
+)
+def test_advance_validates_inputs(kwargs, message):
+    sim = Simulator(SystemParams())
+    with pytest.raises(ValueError, match=message):
+        sim.advance(sim.initial_state(), 10, **kwargs)
+
+
+def test_simulator_rejects_bad_step_and_params():
+    with pytest.raises(ValueError, match=r"dt must be > 0, got -0.1"):
+        Simulator(SystemParams(), dt=-0.1)
+    with pytest.raises(TypeError, match="params must be a SystemParams"):
+        Simulator({"k": 1.0})

@@ -1,0 +1,214 @@
+"""Command line: ``vivenv {modes, simulate, compare, cylinder, stability}``.
+
+Human-readable output by default, ``--json`` for machines. ``--set NAME=VALUE``
+(repeatable) overrides any ``SystemParams`` field (or ``CylinderParams``
+field for ``cylinder``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .integrate import DEFAULT_DT, Simulator, dominant_frequency
+from .params import SystemParams
+
+
+def _coerce(cls: type, name: str, text: str) -> Any:
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    if name not in fields:
+        raise ValueError(f"unknown parameter {name!r}; choose from {sorted(fields)}")
+    default = fields[name].default
+    try:
+        if isinstance(default, bool):
+            return text.lower() in ("1", "true", "yes")
+        if isinstance(default, int):
+            return int(text)
+        if isinstance(default, float):
+            return float(text)
+    except ValueError:
+        raise ValueError(f"--set {name}={text!r}: not a {type(default).__name__}") from None
+    return text
+
+
+def parse_sets(cls: type, items: Sequence[str] | None) -> dict[str, Any]:
+    """``["k=10", "wake=uniform"]`` -> typed field overrides of dataclass ``cls``."""
+    out: dict[str, Any] = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects NAME=VALUE, got {item!r}")
+        out[name.strip()] = _coerce(cls, name.strip(), value.strip())
+    return out
+
+
+def parse_speeds(text: str) -> np.ndarray:
+    """``"0.5:1.6:12"`` (start:stop:count, inclusive) or ``"0.8,1.0,1.2"``."""
+    try:
+        if ":" in text:
+            a, b, n = text.split(":")
+            if int(n) < 1:
+                raise ValueError
+            return np.linspace(float(a), float(b), int(n))
+        return np.array([float(s) for s in text.split(",")])
+    except ValueError:
+        raise ValueError(f"speeds must be START:STOP:COUNT or a comma list, got {text!r}") from None
+
+
+def _emit(result: dict[str, Any], as_json: bool, lines: list[str]) -> None:
+    if as_json:
+        print(json.dumps(result))
+    else:
+        print("\n".join(lines))
+
+
+def run_simulation(params: SystemParams, u: float, duration: float, dt: float) -> dict[str, float]:
+    """Simulate from the default initial state; measures over the second half."""
+    traj = Simulator(params, dt).simulate(duration, u).steady(0.5)
+    eta = traj.midspan
+    return {
+        "amplitude": float(np.max(np.abs(eta))),
+        "rms": float(np.sqrt(np.mean(eta**2))),
+        "frequency": dominant_frequency(traj.t, eta),
+        "stroke": float(np.max(np.abs(traj.stroke))),
+        "wake_amplitude": float(np.max(np.abs(traj.wake))),
+    }
+
+
+def cmd_modes(args: argparse.Namespace) -> None:
+    from .linear import exact_frequencies, natural_frequencies
+
+    p = SystemParams(**parse_sets(SystemParams, args.set))
+    if args.exact:
+        beta = p.beta if p.absorber == "tmd" else 0.0
+        omega = exact_frequencies(p.k, beta, p.xi_tmd, args.count, m_a=p.m_a)
+    else:
+        omega = natural_frequencies(p, args.count)
+    kind = "exact" if args.exact else f"Galerkin, n_modes={p.n_modes}"
+    _emit({"omega": [float(w) for w in omega]}, args.json,
+          [f"natural frequencies ({kind}):"] + [f"  {i + 1:2d}  {w:12.6f}" for i, w in enumerate(omega)])  # fmt: skip
+
+
+def cmd_simulate(args: argparse.Namespace) -> None:
+    sets = parse_sets(SystemParams, args.set)
+    if args.absorber:
+        sets["absorber"] = args.absorber
+    p = SystemParams(**sets)
+    res = run_simulation(p, args.u, args.duration, args.dt)
+    res.update(u=args.u, absorber=p.absorber, duration=args.duration)
+    _emit(res, args.json, [f"{k:>15s}: {v}" for k, v in res.items()])
+
+
+def cmd_compare(args: argparse.Namespace) -> None:
+    p = SystemParams(**parse_sets(SystemParams, args.set))
+    speeds = parse_speeds(args.speeds)
+    rows = []
+    for u in speeds:
+        bare = run_simulation(p.replace(absorber="none"), float(u), args.duration, args.dt)
+        tmd = run_simulation(p.replace(absorber="tmd"), float(u), args.duration, args.dt)
+        arr = 100.0 * (bare["amplitude"] - tmd["amplitude"]) / bare["amplitude"]
+        rows.append({"u": float(u), "none": bare, "tmd": tmd, "arr_percent": arr})
+    peak_bare = max(r["none"]["amplitude"] for r in rows)
+    peak_tmd = max(r["tmd"]["amplitude"] for r in rows)
+    peak_arr = 100.0 * (peak_bare - peak_tmd) / peak_bare
+    res = {"rows": rows, "peak_none": peak_bare, "peak_tmd": peak_tmd, "peak_arr_percent": peak_arr}
+    lines = [
+        f"max |eta(1/2)| over the steady half of {args.duration:g} time units;"
+        f" TMD c={p.c}, k={p.k}, beta={p.beta} at xi={p.xi_tmd}",
+        f"{'u':>6s} {'no absorber':>12s} {'TMD':>10s} {'ARR %':>8s}",
+    ]
+    lines += [f"{r['u']:6.3f} {r['none']['amplitude']:12.5f} {r['tmd']['amplitude']:10.5f} "
+              f"{r['arr_percent']:8.1f}" for r in rows]  # fmt: skip
+    lines.append(f"peak over the grid: {peak_bare:.5f} -> {peak_tmd:.5f} "
+                 f"(reduction of the peak {peak_arr:.1f} %)")  # fmt: skip
+    _emit(res, args.json, lines)
+
+
+def cmd_cylinder(args: argparse.Namespace) -> None:
+    from .cylinder import CylinderParams, harmonic_balance_lock_in, simulate_cylinder
+
+    p = CylinderParams(**parse_sets(CylinderParams, args.set))
+    r = simulate_cylinder(p, args.ur, args.duration)
+    res = {k: r[k] for k in ("amplitude", "wake_amplitude", "frequency")}
+    res["harmonic_balance_amplitude_at_lock_in"] = harmonic_balance_lock_in(p)[0]
+    res.update(ur=args.ur, **dataclasses.asdict(p))
+    _emit(res, args.json, [f"{k:>38s}: {v}" for k, v in res.items()])
+
+
+def cmd_stability(args: argparse.Namespace) -> None:
+    from .linear import linear_stability
+
+    p = SystemParams(**parse_sets(SystemParams, args.set))
+    speeds = parse_speeds(args.speeds)
+    res: dict[str, Any] = {"speeds": speeds.tolist()}
+    lines = []
+    for label, wake_damping in (("coupled_mode_flutter", False), ("full", True)):
+        st = linear_stability(p, speeds, wake_damping=wake_damping)
+        res[label] = {"growth": [float(g) for g in st.growth],
+                      "frequency": [float(f) for f in st.frequency],
+                      "bands": [list(map(float, b)) for b in st.bands]}  # fmt: skip
+        lines.append(f"{label}: lock-in band(s) {[tuple(round(x, 4) for x in b) for b in st.bands]}")
+    lines.insert(0, f"linear stability of {p.absorber!r} system, u in [{speeds[0]}, {speeds[-1]}]")
+    _emit(res, args.json, lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="vivenv", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def common(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter")
+        sp.add_argument("--json", action="store_true", help="machine-readable output")
+
+    sp = sub.add_parser("modes", help="natural frequencies of beam + absorber")
+    sp.add_argument("--exact", action="store_true", help="exact characteristic equation")
+    sp.add_argument("--count", type=int, default=5)
+    common(sp)
+    sp.set_defaults(func=cmd_modes)
+
+    for name, func, helptext in (
+        ("simulate", cmd_simulate, "simulate one flow speed"),
+        ("compare", cmd_compare, "with and without the absorber: amplitude reduction"),
+    ):
+        sp = sub.add_parser(name, help=helptext)
+        sp.add_argument("--u", type=float, default=1.0, help="flow speed (dimensionless)")
+        sp.add_argument("--duration", type=float, default=200.0)
+        sp.add_argument("--dt", type=float, default=DEFAULT_DT)
+        if name == "simulate":
+            sp.add_argument("--absorber", choices=("none", "tmd"))
+        else:
+            sp.add_argument("--speeds", default="0.6:1.5:10", help="START:STOP:COUNT or a list")
+        common(sp)
+        sp.set_defaults(func=func)
+
+    sp = sub.add_parser("cylinder", help="Facchinetti rigid-cylinder validation")
+    sp.add_argument("--ur", type=float, required=True, help="reduced velocity U / (f D)")
+    sp.add_argument("--duration", type=float, default=3000.0)
+    common(sp)
+    sp.set_defaults(func=cmd_cylinder)
+
+    sp = sub.add_parser("stability", help="linear stability about rest and lock-in bands")
+    sp.add_argument("--speeds", default="0.2:2.0:181", help="START:STOP:COUNT or a comma list")
+    common(sp)
+    sp.set_defaults(func=cmd_stability)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, TypeError) as exc:
+        print(f"vivenv {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
