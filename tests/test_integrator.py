@@ -17,7 +17,7 @@ def _rel_err(a, b):
     return np.max(np.abs(a - b)) / np.max(np.abs(b))
 
 
-@pytest.mark.parametrize("absorber, tol", [("tmd", 3e-4), ("none", 3e-5)])
+@pytest.mark.parametrize("absorber, tol", [("tmd", 5e-5), ("none", 5e-5)])
 def test_default_step_matches_solve_ivp(absorber, tol):
     """Default system, default step: the midspan response tracks DOP853 at rtol 1e-10."""
     p = SystemParams(absorber=absorber)
@@ -39,22 +39,24 @@ def _order(p, u, dts, duration, observable):
 def test_fourth_order_on_a_nonstiff_system():
     """Few, lightly damped modes with wake and absorber: the classical order 4."""
     p = SystemParams(n_modes=3, n_wake=4, mu=1e-4, gamma=1e-4 * 784)
-    orders, _ = _order(p, 1.0, [0.02, 0.01, 0.005], 4.0, lambda tr: tr.states)
+    orders, _ = _order(p, 1.0, [0.05, 0.025, 0.0125], 4.0, lambda tr: tr.states)
     assert np.all(orders > 3.7), orders
 
 
-def test_order_on_the_stiff_default_system():
-    """Kelvin-Voigt makes the high modes stiff. The midspan response converges at
-    order 3 in the asymptotic range (2.5 between dt = 4e-3 and 2e-3): Lawson
-    schemes lose order in the fast, overdamped components, which carry almost
-    no displacement."""
-    orders, errs = _order(SystemParams(), 1.0, [0.004, 0.002, 0.001], 8.0, lambda tr: tr.midspan)
-    assert orders[0] > 2.3 and orders[1] > 2.8, (orders, errs)
+@pytest.mark.parametrize("n_modes", [10, 20])
+def test_order_on_the_stiff_system(n_modes):
+    """Kelvin-Voigt makes the high modes stiff (mu Omega_20**2 = 7.8e4): the exponential
+    scheme keeps order ~4 on the midspan response at any n_modes (a Lawson scheme
+    dropped to order 1.4 at n_modes = 20)."""
+    p = SystemParams(n_modes=n_modes)
+    orders, errs = _order(p, 1.0, [0.02, 0.01, 0.005], 8.0, lambda tr: tr.midspan)
+    assert np.all(orders > 3.5), (orders, errs)
 
 
 @pytest.mark.parametrize("nonlinearity", ["local", "stretching"])
 def test_energy_is_conserved_without_damping_and_forcing(nonlinearity):
     p = SystemParams(mu=0.0, gamma=0.0, c=0.0, c_D=0.0, c_L=0.0, nonlinearity=nonlinearity)
+    # Undamped, the highest mode (Omega_10 = 987) must be resolved: dt well below 1/Omega_10.
     drifts = []
     for dt in (1e-3, 5e-4):
         sim = Simulator(p, dt)
@@ -67,7 +69,7 @@ def test_energy_is_conserved_without_damping_and_forcing(nonlinearity):
     # The nonlinear energy is a large share at this amplitude: the check is not vacuous.
     lin = p.replace(nonlinearity="none")
     assert mechanical_energy(sim.asm, x) > 1.2 * mechanical_energy(assemble(lin), x)
-    assert drifts[0] < 2e-4 and drifts[1] < drifts[0] / 8, drifts
+    assert drifts[0] < 1e-4 and drifts[1] < drifts[0] / 8, drifts
 
 
 def test_damped_energy_decreases_monotonically():
@@ -80,15 +82,35 @@ def test_damped_energy_decreases_monotonically():
     assert np.all(np.diff(e) < 1e-12) and e[-1] < 0.5 * e[0]
 
 
-def test_expm2_matches_scipy_for_all_regimes():
+def _phi_reference(Z):
+    """exp(Z), phi_1, phi_2, phi_3 of a 2x2 matrix from one 8x8 exponential (Sidje 1998)."""
     from scipy.linalg import expm
 
-    out = np.zeros((4, 1))
-    for a21, a22 in [(-97.4, -0.5), (-9.7e5, -4.9e3), (-6e9, -3e7), (-4.0, -4.0), (-1.0, 0.3)]:
-        for h in (1e-3, 2e-3, 1.0e-1):
-            K.expm2(0.0, 1.0, a21, a22, h, out, 0)
-            ref = expm(h * np.array([[0.0, 1.0], [a21, a22]]))
-            assert np.allclose(out[:, 0], ref.ravel(), rtol=1e-9, atol=1e-12), (a21, a22, h)
+    W = np.zeros((8, 8))
+    W[:2, :2] = Z
+    W[:2, 2:4] = W[2:4, 4:6] = W[4:6, 6:8] = np.eye(2)
+    top = expm(W)[:2]
+    return [top[:, 2 * k : 2 * k + 2] for k in range(4)]
+
+
+@pytest.mark.parametrize(
+    "a21, a22",
+    [(-97.4, -0.5), (-9.7e5, -4.9e3), (-6e9, -3e7), (-4.0, -4.0), (-1.0, 0.3), (-1e-8, -2e-4)],
+)
+@pytest.mark.parametrize("h", [1e-3, 5e-3, 1e-1])
+def test_etd_block_functions_match_scipy(a21, a22, h):
+    """Oscillatory, overdamped, critically damped (-4, -4) and tiny blocks."""
+    A = np.array([[0.0, 1.0], [a21, a22]])
+    C = np.zeros((12, 1))
+    K.etd_block(a21, a22, h, C, 0)
+    e, p1, p2, p3 = _phi_reference(h * A)
+    eh, q1, _, _ = _phi_reference(0.5 * h * A)
+    expected = [e, eh, 0.5 * h * q1, h * (p1 - 3 * p2 + 4 * p3), h * (p2 - 2 * p3),
+                h * (-p2 + 4 * p3)]  # fmt: skip
+    for i, ref in enumerate(expected):
+        got = C[2 * i, 0] * np.eye(2) + C[2 * i + 1, 0] * A
+        scale = np.abs(ref).max()
+        assert np.allclose(got, ref, rtol=1e-7, atol=1e-9 * scale), (i, got, ref)
 
 
 _PYFUNC_SCRIPT = """
@@ -130,8 +152,8 @@ def test_full_rhs_py_func_matches_compiled():
 
 def test_wake_momentum_is_consistent_with_wake_rate():
     """q' from the momentum variable equals the time derivative of q."""
-    sim = Simulator(SystemParams())
-    tr = sim.simulate(5.0, 1.0, sample_dt=DEFAULT_DT)
+    sim = Simulator(SystemParams(), dt=1e-3)
+    tr = sim.simulate(5.0, 1.0, sample_dt=1e-3)
     q = tr.wake
     dq = np.gradient(q, tr.t, axis=0)[5:-5]
     # np.gradient is second order: (omega dt)**2 / 6 ~ 5e-5; a missing coupling term would be O(1)
@@ -162,7 +184,7 @@ def test_advance_validates_inputs(kwargs, message):
 
 
 def test_simulator_rejects_bad_step_and_params():
-    with pytest.raises(ValueError, match=r"dt must be > 0, got -0.1"):
+    with pytest.raises(ValueError, match=r"dt must be finite and > 0, got -0.1"):
         Simulator(SystemParams(), dt=-0.1)
     with pytest.raises(TypeError, match="params must be a SystemParams"):
         Simulator({"k": 1.0})

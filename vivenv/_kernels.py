@@ -1,21 +1,29 @@
-"""Compiled kernels: right-hand side and the exponential (Lawson) RK4 step.
+"""Compiled kernels: right-hand side and the exponential (ETDRK4) step.
 
 Contract (stricter than the public API, which validates first): arrays are
 C-contiguous float64 of the shapes documented in ``model.Assembled``; the
 state vector is updated in place; nothing here allocates per sub-step.
 
-Integrator. Each beam mode's linear 2x2 block
-``[[0, 1], [-(Omega_n**2 + s_n) / m, -(mu Omega_n**2 + g_n) / m]]`` is
-integrated exactly (integrating factor), where ``s_n`` and ``g_n`` are the
-nonlinear axial stiffness and damping frozen at the start of each sub-step.
-Within one sub-step that is an exact rewriting of the ODE, so the scheme is
-classical RK4 on the transformed variable (order 4) while neither the
-Kelvin-Voigt damping (~ n**4) nor the large-amplitude axial stiffness
-(~ n**2 eta_x**2) limits the step. Everything else is explicit.
+Integrator: exponential time differencing, ETDRK4 of Cox & Matthews (2002).
+Each beam mode's linear 2x2 block
+``A_n = [[0, 1], [-(Omega_n**2 + s_n) / m, -(mu Omega_n**2 + g_n) / m]]`` is
+treated exactly through the functions ``exp(hA)`` and ``phi_k(hA)``, where
+``s_n`` and ``g_n`` are the nonlinear axial stiffness and damping frozen at
+the start of each sub-step (within the sub-step that is an exact rewriting of
+the ODE, whatever the frozen value). Neither the Kelvin-Voigt damping
+(~ n**4) nor the large-amplitude axial stiffness (~ n**2 eta_x**2) limits the
+step, and, unlike integrating-factor (Lawson) schemes, the quasi-static
+response of the overdamped high modes to forcing is right: Lawson RK4 lost
+its order at n_modes = 20 because those modes' velocities feed the absorber
+force and the wake. Every other state (absorber, wake) sees classical RK4.
+
+A function ``f`` of a 2x2 block is ``c0 I + c1 A`` with ``c0, c1`` from the
+divided differences of ``f`` on the eigenvalues of ``A``.
 """
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numpy as np
@@ -44,87 +52,151 @@ from .model import (
 # Statistics accumulated by ``advance`` (indices into its ``stats`` output).
 ST_MEAN_ETA2, ST_MAX_ETA, ST_MEAN_POWER, ST_MAX_STROKE, ST_MEAN_FORCE_POWER = range(5)
 N_STATS = 5
-# Below this |theta h| the hyperbolic 2x2 exponential uses its series.
-_SERIES_TOL = 1.0e-4
+# Below this |z| the phi-functions use their Taylor series.
+_SERIES_TOL = 0.2
+# Eigenvalues of a block closer than this (times 1/h) are split apart.
+_DEGENERATE_SPLIT = 1.0e-4
+# New frozen blocks when the explicit remainder of the axial terms would
+# reach (omega h)**2 or (rate h) of this size in the highest mode.
+REFRESH_MARGIN = 0.25
+# Rows (pairs c0, c1) of the ETDRK4 coefficients in ``etd_block``'s output.
+ETD_E, ETD_EH, ETD_QH, ETD_F1, ETD_F2, ETD_F3 = range(6)
+# Scalar value of each function for the states outside the beam blocks (A = 0).
+_ETD_SCALAR = (1.0, 1.0, 0.5, 1.0 / 6.0, 1.0 / 6.0, 1.0 / 6.0)
 
 
 @njit(cache=True)
-def expm2(a11, a12, a21, a22, h, out, n):
-    """Write ``exp(h A)`` of the 2x2 matrix ``A`` into ``out[0:4, n]``.
+def phis(z):
+    """``(phi_0, phi_1, phi_2, phi_3)(z)`` for complex ``z``.
 
-    Closed form; stable for strongly overdamped blocks, whose fast
-    eigenvalue underflows instead of overflowing.
+    ``phi_0 = exp``, ``phi_{k+1}(z) = (phi_k(z) - 1/k!) / z``; Taylor series
+    for ``|z| < 0.2``, where the recursion would cancel.
     """
-    t = 0.5 * (a11 + a22)
-    det = a11 * a22 - a12 * a21
-    disc = t * t - det
-    if disc < 0.0:
-        w = math.sqrt(-disc)
-        et = math.exp(t * h)
-        cs = et * math.cos(w * h)
-        sn = et * math.sin(w * h) / w
-        out[0, n] = cs + sn * (a11 - t)
-        out[1, n] = sn * a12
-        out[2, n] = sn * a21
-        out[3, n] = cs + sn * (a22 - t)
-        return
-    th = math.sqrt(disc)
-    if th * h < _SERIES_TOL:
-        et = math.exp(t * h)
-        x2 = (th * h) ** 2
-        cs = et * (1.0 + x2 / 2.0)
-        sn = et * h * (1.0 + x2 / 6.0)
-        out[0, n] = cs + sn * (a11 - t)
-        out[1, n] = sn * a12
-        out[2, n] = sn * a21
-        out[3, n] = cs + sn * (a22 - t)
-        return
-    # Real eigenvalues: sa has the larger magnitude, sb = det / sa is exact.
-    sa = t + th if t >= 0.0 else t - th
-    sb = det / sa
-    ea = math.exp(sa * h)
-    eb = math.exp(sb * h)
-    inv = 1.0 / (sa - sb)
-    out[0, n] = (ea * (a11 - sb) - eb * (a11 - sa)) * inv
-    out[1, n] = (ea - eb) * a12 * inv
-    out[2, n] = (ea - eb) * a21 * inv
-    out[3, n] = (ea * (a22 - sb) - eb * (a22 - sa)) * inv
+    if abs(z) < _SERIES_TOL:
+        p0 = 0j
+        p1 = 0j
+        p2 = 0j
+        p3 = 0j
+        term = 1.0 + 0j  # z**j / j!
+        for j in range(12):
+            p0 += term
+            p1 += term / (j + 1)
+            p2 += term / ((j + 1) * (j + 2))
+            p3 += term / ((j + 1) * (j + 2) * (j + 3))
+            term = term * z / (j + 1.0)
+        return p0, p1, p2, p3
+    p0 = cmath.exp(z)
+    p1 = (p0 - 1.0) / z
+    p2 = (p1 - 1.0) / z
+    p3 = (p2 - 0.5) / z
+    return p0, p1, p2, p3
 
 
 @njit(cache=True)
-def frozen_axial(x, modal, D1, wq, sc, N, s_add, g_add):
-    """Diagonal estimate of the nonlinear axial stiffness / damping at ``x``.
+def _etd_values(lam, h):
+    """The six scalar ETDRK4 functions of ``h * lam``, in the order of ``ETD_*``."""
+    e0, f1, f2, f3 = phis(h * lam)
+    eh, q1, _, _ = phis(0.5 * h * lam)
+    return (
+        e0,
+        eh,
+        0.5 * h * q1,
+        h * (f1 - 3.0 * f2 + 4.0 * f3),
+        h * (f2 - 2.0 * f3),
+        h * (-f2 + 4.0 * f3),
+    )
 
-    local: ``3 r/2 eta_x**2`` and ``gamma eta_x**2`` seen by mode n as
-    ``(n pi)**2 int eta_x**2`` (the diagonal of the linearisation for large
-    n); stretching: ``r/2 (n pi)**2 int eta_x**2`` (exact diagonal part).
+
+@njit(cache=True)
+def etd_block(a21, a22, h, C, n):
+    """ETDRK4 coefficient pairs of the block ``[[0, 1], [a21, a22]]``.
+
+    Writes ``C[2i, n], C[2i + 1, n] = c0, c1`` with ``f_i(A) = c0 I + c1 A``
+    for ``f_i`` in ``(exp(hA), exp(hA/2), h/2 phi1(hA/2), h f1, h f2, h f3)``.
+    Nearly equal eigenvalues are split by ``DEGENERATE_SPLIT / h`` (the
+    divided difference then approximates the derivative to ~1e-9).
     """
-    nl = int(sc[S_NL])
-    if nl == 0:
-        for n in range(N):
-            s_add[n] = 0.0
-            g_add[n] = 0.0
+    t = 0.5 * a22
+    disc = complex(t * t + a21)
+    root = cmath.sqrt(disc)
+    l1 = t + root
+    l2 = t - root
+    if abs(l1 - l2) * h < _DEGENERATE_SPLIT:
+        d = _DEGENERATE_SPLIT / h
+        l1 = t + d
+        l2 = t - d
+    v1 = _etd_values(l1, h)
+    inv = 1.0 / (l1 - l2)
+    if disc.real < 0.0 and abs(l1 - l2) * h >= _DEGENERATE_SPLIT:
+        # complex-conjugate pair: f(l2) = conj(f(l1))
+        for i in range(6):
+            v2i = v1[i].conjugate()
+            C[2 * i, n] = ((l1 * v2i - l2 * v1[i]) * inv).real
+            C[2 * i + 1, n] = ((v1[i] - v2i) * inv).real
         return
+    v2 = _etd_values(l2, h)
+    for i in range(6):
+        C[2 * i, n] = ((l1 * v2[i] - l2 * v1[i]) * inv).real
+        C[2 * i + 1, n] = ((v1[i] - v2[i]) * inv).real
+
+
+@njit(cache=True)
+def axial_measure(x, modal, N):
+    """``S = int eta_x**2 = sum (n pi)**2 y_n**2``: what the axial force grows with."""
     S = 0.0
     for n in range(N):
         S += modal[M_KN2, n] * x[n] * x[n]
+    return S
+
+
+@njit(cache=True)
+def refresh_tolerance(modal, sc, N, h):
+    """Largest drift of ``S`` whose unfrozen axial terms stay explicit-safe.
+
+    The remainder adds stiffness ``a_s |dS| (N pi)**2 / m`` and damping
+    ``a_g |dS| (N pi)**2 / m`` to the highest mode; keep
+    ``(omega h)**2`` and ``rate h`` below ``REFRESH_MARGIN``.
+    """
+    nl = int(sc[S_NL])
+    a_s = 1.5 * sc[S_R] if nl == 1 else 0.5 * sc[S_R]
+    a_g = sc[S_GAMMA] if nl == 1 else 0.0
+    top = modal[M_KN2, N - 1] * sc[S_INV_MASS]
+    tol = 1.0e300
+    if a_s * top > 0.0:
+        tol = min(tol, REFRESH_MARGIN / (a_s * top * h * h))
+    if a_g * top > 0.0:
+        tol = min(tol, REFRESH_MARGIN / (a_g * top * h))
+    return tol
+
+
+@njit(cache=True)
+def frozen_axial(S, modal, sc, N, s_add, g_add):
+    """Diagonal estimate of the nonlinear axial stiffness / damping at ``S``.
+
+    local: ``3 r/2 eta_x**2`` and ``gamma eta_x**2`` seen by mode n as
+    ``(n pi)**2 S`` (the diagonal of the linearisation for large n);
+    stretching: ``r/2 (n pi)**2 S`` (its exact diagonal part). Any value is
+    an exact rewriting; a good one keeps the explicit remainder small.
+    """
+    nl = int(sc[S_NL])
     if nl == 1:
         ks, kg = 1.5 * sc[S_R] * S, sc[S_GAMMA] * S
-    else:
+    elif nl == 2:
         ks, kg = 0.5 * sc[S_R] * S, 0.0
+    else:
+        ks, kg = 0.0, 0.0
     for n in range(N):
         s_add[n] = ks * modal[M_KN2, n]
         g_add[n] = kg * modal[M_KN2, n]
 
 
 @njit(cache=True)
-def block_exponentials(modal, inv_m, s_add, g_add, h, E, Eh, N):
-    """``exp(h A_n)`` and ``exp(h/2 A_n)`` of every mode's linear block."""
+def block_coefficients(modal, inv_m, s_add, g_add, h, A, C, N):
+    """Each mode's block ``A[:, n] = (a21, a22)`` and its ETDRK4 coefficients ``C``."""
     for n in range(N):
-        a21 = -(modal[M_OMEGA_SQ, n] + s_add[n]) * inv_m
-        a22 = -(modal[M_LIN_DAMP, n] + g_add[n]) * inv_m
-        expm2(0.0, 1.0, a21, a22, h, E, n)
-        expm2(0.0, 1.0, a21, a22, 0.5 * h, Eh, n)
+        A[0, n] = -(modal[M_OMEGA_SQ, n] + s_add[n]) * inv_m
+        A[1, n] = -(modal[M_LIN_DAMP, n] + g_add[n]) * inv_m
+        etd_block(A[0, n], A[1, n], h, C, n)
 
 
 @njit(cache=True)
@@ -216,57 +288,80 @@ def explicit_rhs(x, dx, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, 
 
 
 @njit(cache=True)
-def apply_blocks(E, src, dst, N, n_state):
-    """``dst = blockdiag(E) @ src`` (identity outside the beam modes)."""
+def apply_fn(i, A, C, h, src, dst, N, n_state, add):
+    """``dst (+)= f_i(hA) src`` with ``f_i`` the i-th ETDRK4 function.
+
+    Beam blocks use ``c0 I + c1 A``; every other state has ``A = 0``, where
+    ``f_i`` is the scalar ``_ETD_SCALAR[i]`` (times ``h`` for the phi terms).
+    """
+    c0row = C[2 * i]
+    c1row = C[2 * i + 1]
     for n in range(N):
         y = src[n]
         v = src[N + n]
-        dst[n] = E[0, n] * y + E[1, n] * v
-        dst[N + n] = E[2, n] * y + E[3, n] * v
-    for i in range(2 * N, n_state):
-        dst[i] = src[i]
+        c0 = c0row[n]
+        c1 = c1row[n]
+        ry = c0 * y + c1 * v
+        rv = c0 * v + c1 * (A[0, n] * y + A[1, n] * v)
+        if add:
+            dst[n] += ry
+            dst[N + n] += rv
+        else:
+            dst[n] = ry
+            dst[N + n] = rv
+    s = _ETD_SCALAR[i] * (h if i >= ETD_QH else 1.0)
+    for k in range(2 * N, n_state):
+        if add:
+            dst[k] += s * src[k]
+        else:
+            dst[k] = s * src[k]
 
 
 @njit(cache=True)
-def lawson_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws):
-    """One Lawson RK4 step of size ``h``, in place. ``ws``: workspace rows."""
+def etd_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws, refresh):
+    """One ETDRK4 step of size ``h``, in place. ``ws``: ``workspace`` rows.
+
+    ``refresh`` recomputes the frozen axial terms and the block
+    coefficients at ``x``; otherwise those in ``ws`` are reused, which is
+    still exact (any frozen value is), only the explicit remainder grows.
+    """
     ns = x.shape[0]
-    k1, k2, k3, k4, tmp, tmp2 = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
+    n1, na, nb, nc, a, b = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
     acc, work, s_add, g_add = ws[6], ws[7], ws[8], ws[9]
-    E = ws[10:14]
-    Eh = ws[14:18]
-    frozen_axial(x, modal, D1, wq, sc, N, s_add, g_add)
-    block_exponentials(modal, sc[S_INV_MASS], s_add, g_add, h, E, Eh, N)
-    explicit_rhs(x, k1, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, acc, work)
+    A = ws[10:12]
+    C = ws[12:24]
+    if refresh:
+        frozen_axial(axial_measure(x, modal, N), modal, sc, N, s_add, g_add)
+        block_coefficients(modal, sc[S_INV_MASS], s_add, g_add, h, A, C, N)
+    args = (modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, acc, work)
+    explicit_rhs(x, n1, *args)
+    apply_fn(ETD_EH, A, C, h, x, a, N, ns, False)
+    apply_fn(ETD_QH, A, C, h, n1, a, N, ns, True)  # a = Eh x + Qh N(x)
+    explicit_rhs(a, na, *args)
+    apply_fn(ETD_EH, A, C, h, x, b, N, ns, False)
+    apply_fn(ETD_QH, A, C, h, na, b, N, ns, True)  # b = Eh x + Qh N(a)
+    explicit_rhs(b, nb, *args)
     for i in range(ns):
-        tmp[i] = x[i] + 0.5 * h * k1[i]
-    apply_blocks(Eh, tmp, tmp2, N, ns)  # a = Eh (x + h/2 k1)
-    explicit_rhs(tmp2, k2, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, acc, work)
-    apply_blocks(Eh, x, tmp, N, ns)  # tmp = Eh x (reused below)
+        work_i = 2.0 * nb[i] - n1[i]
+        nc[i] = work_i
+    apply_fn(ETD_EH, A, C, h, a, b, N, ns, False)  # b now holds c = Eh a + Qh (2 N(b) - N(x))
+    apply_fn(ETD_QH, A, C, h, nc, b, N, ns, True)
     for i in range(ns):
-        tmp2[i] = tmp[i] + 0.5 * h * k2[i]
-    explicit_rhs(tmp2, k3, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, acc, work)
-    # c-stage: E x + h Eh k3 = Eh (Eh x + h k3)
+        na[i] += nb[i]
+    explicit_rhs(b, nc, *args)
+    apply_fn(ETD_E, A, C, h, x, a, N, ns, False)
+    apply_fn(ETD_F1, A, C, h, n1, a, N, ns, True)
     for i in range(ns):
-        tmp2[i] = tmp[i] + h * k3[i]
-    apply_blocks(Eh, tmp2, k4, N, ns)
+        na[i] *= 2.0
+    apply_fn(ETD_F2, A, C, h, na, a, N, ns, True)
+    apply_fn(ETD_F3, A, C, h, nc, a, N, ns, True)
     for i in range(ns):
-        tmp2[i] = k4[i]
-    explicit_rhs(tmp2, k4, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, acc, work)
-    # x_new = E x + h/6 (E k1 + 2 Eh (k2 + k3) + k4) = Eh (Eh (x + h/6 k1) + h/3 (k2 + k3)) + h/6 k4
-    for i in range(ns):
-        tmp[i] = x[i] + h / 6.0 * k1[i]
-    apply_blocks(Eh, tmp, tmp2, N, ns)
-    for i in range(ns):
-        tmp2[i] += h / 3.0 * (k2[i] + k3[i])
-    apply_blocks(Eh, tmp2, x, N, ns)
-    for i in range(ns):
-        x[i] += h / 6.0 * k4[i]
+        x[i] = a[i]
 
 
 def workspace(n_state: int, n_modes: int, n_quad: int) -> np.ndarray:
-    """Scratch rows for ``lawson_step``: 18 rows of ``max(n_state, n_quad)``."""
-    return np.zeros((18, max(n_state, n_quad, n_modes)))
+    """Scratch rows for ``etd_step``: 24 rows of ``max(n_state, n_quad)``."""
+    return np.zeros((24, max(n_state, n_quad, n_modes)))
 
 
 @njit(cache=True)
@@ -285,9 +380,20 @@ def advance(x, n_sub, h, modal, P, L, D1, wq, sc, u, c, Fa, ws, stats, rec, rec_
     for i in range(N_STATS):
         stats[i] = 0.0
     tmd = sc[S_TMD] > 0.0
+    nonlinear = int(sc[S_NL]) != 0
     k = 0
+    S_frozen = 0.0
+    S_tol = refresh_tolerance(modal, sc, N, h)
     for step in range(n_sub):
-        lawson_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws)
+        # Blocks are rebuilt at the start of every call (so a call depends on
+        # its arguments only) and when the axial measure has drifted so far
+        # that the explicit remainder could limit the step.
+        refresh = step == 0
+        if nonlinear and not refresh:
+            refresh = abs(axial_measure(x, modal, N) - S_frozen) > S_tol
+        if refresh:
+            S_frozen = axial_measure(x, modal, N)
+        etd_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws, refresh)
         ok = True
         for i in range(ns):
             if not math.isfinite(x[i]):

@@ -148,12 +148,16 @@ def cmd_stability(args: argparse.Namespace) -> None:
     speeds = parse_speeds(args.speeds)
     res: dict[str, Any] = {"speeds": speeds.tolist()}
     lines = []
-    for label, wake_damping in (("coupled_mode_flutter", False), ("full", True)):
-        st = linear_stability(p, speeds, wake_damping=wake_damping)
+    # de Langre (2006): lock-in is coupled-mode flutter of the conservative
+    # linearisation; "damped" keeps every term (the van der Pol wake is then
+    # unstable about rest at every u, so its growth rate is the figure to read).
+    for label, full in (("coupled_mode_flutter", False), ("damped", True)):
+        st = linear_stability(p, speeds, wake_damping=full, dissipation=full)
         res[label] = {"growth": [float(g) for g in st.growth],
                       "frequency": [float(f) for f in st.frequency],
                       "bands": [list(map(float, b)) for b in st.bands]}  # fmt: skip
-        lines.append(f"{label}: lock-in band(s) {[tuple(round(x, 4) for x in b) for b in st.bands]}")
+        bands = [tuple(round(x, 4) for x in b) for b in st.bands]
+        lines.append(f"{label}: unstable band(s) {bands}; max growth {np.max(st.growth):.4f}")
     lines.insert(0, f"linear stability of {p.absorber!r} system, u in [{speeds[0]}, {speeds[-1]}]")
     _emit(res, args.json, lines)
 

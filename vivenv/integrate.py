@@ -22,7 +22,7 @@ from .params import SystemParams
 #: 20 time units (~28 periods) agrees with ``solve_ivp`` (DOP853, rtol 1e-10)
 #: to 1.6e-4 of its amplitude with the absorber and 1e-5 without
 #: (``tests/test_integrator.py``).
-DEFAULT_DT = 2.0e-3
+DEFAULT_DT = 5.0e-3
 
 #: Default initial wake perturbation (the beam and absorber start at rest).
 DEFAULT_Q0 = 0.1
@@ -115,10 +115,10 @@ class Simulator:
     def __init__(self, params: SystemParams, dt: float = DEFAULT_DT) -> None:
         if not isinstance(params, SystemParams):
             raise TypeError(f"params must be a SystemParams, got {type(params).__name__}")
-        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt):
-            raise ValueError(f"dt must be a finite number, got {dt!r}")
-        if dt <= 0:
-            raise ValueError(f"dt must be > 0, got {dt!r}")
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)):
+            raise TypeError(f"dt must be a real number, got {dt!r}")
+        if not math.isfinite(dt) or dt <= 0:
+            raise ValueError(f"dt must be finite and > 0, got {dt!r}")
         self.params = params
         self.dt = float(dt)
         self.asm = assemble(params)
@@ -187,6 +187,10 @@ class Simulator:
         """
         if x.dtype != np.float64 or x.shape != (self.n_state,) or not x.flags.c_contiguous:
             raise ValueError(f"x must be a contiguous float64 array of shape ({self.n_state},)")
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)):
+            raise TypeError(f"n_steps must be an int, got {n_steps!r}")
+        if n_steps < 0:
+            raise ValueError(f"n_steps must be >= 0, got {n_steps!r}")
         if not math.isfinite(u) or u < 0:
             raise ValueError(f"flow speed u must be finite and >= 0, got {u!r}")
         c, Fa = self._controls(c, Fa)
@@ -219,7 +223,12 @@ class Simulator:
         """
         if not math.isfinite(duration) or duration <= 0:
             raise ValueError(f"duration must be finite and > 0, got {duration!r}")
-        every = max(1, int(round((sample_dt or 5 * self.dt) / self.dt)))
+        ratio = (sample_dt or 5 * self.dt) / self.dt
+        every = max(1, int(round(ratio)))
+        if abs(ratio - every) > 1e-6 * ratio:
+            raise ValueError(
+                f"sample_dt must be a whole number of steps dt={self.dt}, got {sample_dt!r}"
+            )
         n_steps = int(round(duration / self.dt))
         n_rec = n_steps // every
         x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
