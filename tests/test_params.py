@@ -12,7 +12,15 @@ def test_default_preset_locks_in_near_unit_speed():
     p = default_params()
     # Omega_s = Omega_0s u meets the bare beam's first frequency (with added mass) at u ~ 1.
     assert p.lock_in_speed == pytest.approx(1.0, abs=0.01)
-    assert p.gamma == pytest.approx(p.mu * p.r)
+    assert p.gamma_value == pytest.approx(p.mu * p.r)
+
+
+def test_gamma_follows_mu_unless_set():
+    p = SystemParams()
+    assert p.replace(mu=1e-3).gamma_value == pytest.approx(1e-3 * p.r)
+    assert p.replace(mu=1e-3, gamma=0.0).gamma_value == 0.0
+    with pytest.raises(ValueError, match=r"gamma must be >= 0, got -1.0"):
+        SystemParams(gamma=-1.0)
 
 
 def test_from_physical_matches_from_ratios_for_a_solid_circle():
@@ -28,7 +36,7 @@ def test_from_physical_matches_from_ratios_for_a_solid_circle():
     p = SystemParams.from_physical(E=E, I=I, A=A, rho=rho, l=l, D=D, rho_f=rho_f,
                                    eta_star=5e-3 * E * T, m=mass, K=K, C=C)
     q = SystemParams.from_ratios(l_over_D=l / D, mass_ratio=m_star)
-    for name in ("mu", "r", "gamma", "c_L", "c_D", "Omega_0s", "delta_w", "m_a"):
+    for name in ("mu", "r", "gamma_value", "c_L", "c_D", "Omega_0s", "delta_w", "m_a"):
         assert getattr(p, name) == pytest.approx(getattr(q, name), rel=1e-12), name
     assert (p.beta, p.k, p.c, p.xi_tmd) == pytest.approx((0.3, 100.0, 0.5, 0.5), rel=1e-12)
     # c_L and c_D are not independent of Omega_0s and delta_w once l/D, m* are fixed

@@ -151,7 +151,7 @@ def assemble(params: SystemParams) -> Assembled:
     scalars = np.zeros(N_SCALARS)
     scalars[S_INV_MASS] = 1.0 / (1.0 + params.m_a)
     scalars[S_R] = params.r
-    scalars[S_GAMMA] = params.gamma
+    scalars[S_GAMMA] = params.gamma_value
     scalars[S_BETA] = params.beta
     scalars[S_K] = params.k
     scalars[S_NL] = NL_CODES[params.nonlinearity]

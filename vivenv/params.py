@@ -34,8 +34,11 @@ class SystemParams:
         Kelvin-Voigt coefficient ``eta* / (E T)`` (the seed's "eps alpha").
     r : float
         Slenderness squared ``A l**2 / I`` (``16 (l/D)**2`` for a solid circle).
-    gamma : float
-        Viscoelastic part of the nonlinear axial force; ``mu * r`` when consistent.
+    gamma : float or None
+        Viscoelastic part of the nonlinear axial force. ``None`` (default)
+        means the consistent value ``mu * r``, which follows ``mu`` and ``r``
+        through ``replace``; a number decouples it (e.g. 0 for an elastic
+        axial force). Read the value in force from ``gamma_value``.
     c_L : float
         Lift group ``C_L0 rho_f D l / (4 rho A)``.
     c_D : float
@@ -76,7 +79,7 @@ class SystemParams:
 
     mu: float = 5.0e-3
     r: float = 16.0 * DEFAULT_L_OVER_D**2
-    gamma: float = 5.0e-3 * 16.0 * DEFAULT_L_OVER_D**2
+    gamma: float | None = None
     c_L: float = 0.3 * DEFAULT_L_OVER_D / (4.0 * DEFAULT_MASS_RATIO)
     c_D: float = 2.0 * DEFAULT_L_OVER_D / (2.0 * DEFAULT_MASS_RATIO)
     Omega_0s: float = 2.0 * math.pi * 0.2 * DEFAULT_L_OVER_D
@@ -107,6 +110,11 @@ class SystemParams:
     def to_dict(self) -> dict[str, Any]:
         """Plain dictionary of the fields (JSON-serialisable)."""
         return dataclasses.asdict(self)
+
+    @property
+    def gamma_value(self) -> float:
+        """The viscoelastic axial coefficient in force: ``gamma``, or ``mu * r`` if None."""
+        return self.mu * self.r if self.gamma is None else float(self.gamma)
 
     @property
     def omega_1(self) -> float:
@@ -177,7 +185,6 @@ class SystemParams:
         return cls(
             mu=mu,
             r=r,
-            gamma=mu * r,
             c_L=C_L0 * rho_f * D * l / (4.0 * rho * A),
             c_D=C_D * rho_f * D * l / (2.0 * rho * A),
             Omega_0s=2.0 * math.pi * St * l / D,
@@ -218,7 +225,6 @@ class SystemParams:
         return cls(
             mu=mu,
             r=r,
-            gamma=mu * r,
             c_L=C_L0 * l_over_D / (4.0 * mass_ratio),
             c_D=C_D * l_over_D / (2.0 * mass_ratio),
             Omega_0s=2.0 * math.pi * St * l_over_D,
@@ -276,8 +282,10 @@ def _require_nonnegative(name: str, value: Any) -> None:
 
 
 def _validate(p: SystemParams) -> None:
-    for name in ("mu", "r", "gamma", "c_L", "c_D", "lam", "delta_w", "k", "c", "m_a"):
+    for name in ("mu", "r", "c_L", "c_D", "lam", "delta_w", "k", "c", "m_a"):
         _require_nonnegative(name, getattr(p, name))
+    if p.gamma is not None:
+        _require_nonnegative("gamma", p.gamma)
     for name in ("Omega_0s", "beta"):
         _require_positive(name, getattr(p, name))
     xi = _require_finite("xi_tmd", p.xi_tmd)
