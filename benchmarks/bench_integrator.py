@@ -2,7 +2,7 @@
 
 Compares, on the default system at u = 1 (a lock-in point):
 
-- vivenv's Lawson RK4 at the default step (exact 2x2 modal blocks);
+- vivenv's ETDRK4 at the default step (exact 2x2 modal blocks);
 - a plain explicit RK4 on the same compiled right-hand side, at the largest
   step that stays stable (found by bisection: Kelvin-Voigt sets it);
 - scipy ``solve_ivp`` (DOP853, and Radau for many modes) on the same RHS at a
@@ -99,11 +99,11 @@ def bench(n_modes: int, duration: float, u: float = 1.0) -> None:
         return np.max(np.abs(x[:n_modes] - y_ref[:n_modes])) / scale
 
     n = int(round(duration / sim.dt))
-    t_l, x_l = timed(lambda: _lawson(sim, x0, n, u))
+    t_e, x_e = timed(lambda: _etd(sim, x0, n, u))
     h_rk = stable_rk4_step(sim, x0, u) * 0.9
     t_r, (x_r, _) = timed(lambda: plain_rk4(sim, x0, duration, h_rk, u))
     rows = [
-        ("Lawson RK4 (vivenv)", sim.dt, t_l, err(x_l)),
+        ("ETDRK4 (vivenv)", sim.dt, t_e, err(x_e)),
         ("plain RK4, 0.9 x stable step", h_rk, t_r, err(x_r)),
     ]
     for method, rtol in (("DOP853", 1e-5), ("Radau", 1e-5)):
@@ -115,10 +115,10 @@ def bench(n_modes: int, duration: float, u: float = 1.0) -> None:
     print(f"{'path':34s} {'step':>10s} {'wall s':>9s} {'sim-time/s':>11s} {'speed-up':>9s} "
           f"{'rel. error':>11s}")  # fmt: skip
     for name, h, t, e in rows:
-        print(f"{name:34s} {h:10.2e} {t:9.4f} {duration / t:11.1f} {t / t_l:8.1f}x {e:11.2e}")
+        print(f"{name:34s} {h:10.2e} {t:9.4f} {duration / t:11.1f} {t / t_e:8.1f}x {e:11.2e}")
 
 
-def _lawson(sim, x0, n, u):
+def _etd(sim, x0, n, u):
     x = x0.copy()
     sim.advance(x, n, u)
     return x
