@@ -1,0 +1,74 @@
+"""The command line: JSON outputs against the library, and clear errors."""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from vivenv import SystemParams, exact_frequencies, natural_frequencies
+from vivenv.cli import main, parse_sets, parse_speeds
+
+
+def run_json(capsys, *argv):
+    assert main(list(argv)) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_modes_json_matches_library(capsys):
+    out = run_json(capsys, "modes", "--count", "4", "--set", "k=1000", "--set", "beta=0.2", "--json")
+    p = SystemParams(k=1000.0, beta=0.2)
+    np.testing.assert_allclose(out["omega"], natural_frequencies(p, 4))
+    exact = run_json(capsys, "modes", "--exact", "--count", "3", "--set", "m_a=0", "--json")
+    np.testing.assert_allclose(exact["omega"], exact_frequencies(100.0, 0.3, 0.5, 3))
+    # the antisymmetric mode is untouched by the midspan absorber
+    assert min(abs(w - 4 * math.pi**2) for w in exact["omega"]) < 1e-9
+
+
+def test_simulate_json_has_the_documented_fields(capsys):
+    out = run_json(capsys, "simulate", "--u", "1.2", "--absorber", "none", "--duration", "60",
+                   "--set", "n_modes=4", "--json")  # fmt: skip
+    assert {"amplitude", "frequency", "stroke", "rms"} <= out.keys()
+    assert out["stroke"] == 0.0 and 0 < out["rms"] < out["amplitude"]
+    # locked in: the response follows the bare beam's first frequency, not the shedding
+    assert out["frequency"] == pytest.approx(SystemParams().omega_1, rel=0.2)
+
+
+def test_cylinder_json_reports_amplitude_and_theory(capsys):
+    out = run_json(capsys, "cylinder", "--ur", "5", "--duration", "800", "--set", "mu=2", "--json")
+    assert out["amplitude"] == pytest.approx(out["harmonic_balance_amplitude_at_lock_in"], rel=0.05)
+    assert out["wake_amplitude"] > 2.0
+
+
+def test_stability_json_bands(capsys):
+    out = run_json(capsys, "stability", "--speeds", "0.4:2.0:33", "--set", "absorber=none",
+                   "--set", "n_wake=8", "--json")  # fmt: skip
+    bands = out["coupled_mode_flutter"]["bands"]
+    assert len(bands) >= 1
+    lo, hi = bands[0]
+    assert lo < SystemParams().lock_in_speed < hi
+
+
+def test_bad_input_is_a_clear_error(capsys):
+    assert main(["simulate", "--set", "xi_tmd=1.5"]) == 2
+    assert "xi_tmd must lie in (0, 1), got 1.5" in capsys.readouterr().err
+    assert main(["simulate", "--set", "nope=1"]) == 2
+    assert "unknown parameter 'nope'" in capsys.readouterr().err
+
+
+def test_parsers():
+    assert parse_sets(SystemParams, ["n_modes=4", "wake=uniform", "k=2"]) == {
+        "n_modes": 4, "wake": "uniform", "k": 2.0}
+    np.testing.assert_allclose(parse_speeds("0.5:1.5:3"), [0.5, 1.0, 1.5])
+    with pytest.raises(ValueError, match="NAME=VALUE, got 'k'"):
+        parse_sets(SystemParams, ["k"])
+    with pytest.raises(ValueError, match="START:STOP:COUNT"):
+        parse_speeds("1:2")
+
+
+def test_console_entry_point_runs():
+    out = subprocess.run([sys.executable, "-m", "vivenv", "modes", "--json", "--count", "2"],
+                         capture_output=True, text=True, check=True)  # fmt: skip
+    assert len(json.loads(out.stdout)["omega"]) == 2
