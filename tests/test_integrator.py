@@ -188,3 +188,31 @@ def test_simulator_rejects_bad_step_and_params():
         Simulator(SystemParams(), dt=-0.1)
     with pytest.raises(TypeError, match="params must be a SystemParams"):
         Simulator({"k": 1.0})
+
+
+def test_a_step_depends_on_its_state_only():
+    """Splitting a run into calls, or a fresh workspace, changes nothing, bit for bit."""
+    p = SystemParams()
+    a = Simulator(p)
+    x = a.initial_state()
+    a.advance(x, 400, 1.1)  # developed enough for the frozen axial terms to change level
+    y1 = x.copy()
+    a.advance(y1, 30, 1.1, c=2.0)
+    y2 = x.copy()
+    for _ in range(6):
+        a.advance(y2, 5, 1.1, c=2.0)
+    y3 = x.copy()
+    Simulator(p).advance(y3, 30, 1.1, c=2.0)
+    assert np.array_equal(y1, y2) and np.array_equal(y1, y3)
+
+
+def test_full_rhs_leaves_the_block_cache_alone():
+    sim = Simulator(SystemParams())
+    x = sim.initial_state()
+    sim.advance(x, 200, 1.0)
+    y = x.copy()
+    z = x.copy()
+    sim.advance(y, 20, 1.0)
+    sim.rhs(z, 1.0)
+    sim.advance(z, 20, 1.0)
+    assert np.array_equal(y, z)

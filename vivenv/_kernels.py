@@ -56,9 +56,12 @@ N_STATS = 5
 _SERIES_TOL = 0.2
 # Eigenvalues of a block closer than this (times 1/h) are split apart.
 _DEGENERATE_SPLIT = 1.0e-4
-# New frozen blocks when the explicit remainder of the axial terms would
-# reach (omega h)**2 or (rate h) of this size in the highest mode.
+# Quantum of the frozen axial measure: the explicit remainder of the axial
+# terms stays below (omega h)**2 or (rate h) of this size in the highest mode.
 REFRESH_MARGIN = 0.25
+# Workspace rows: the block cache key, and the total.
+WS_META = 24
+WS_ROWS = 27
 # Rows (pairs c0, c1) of the ETDRK4 coefficients in ``etd_block``'s output.
 ETD_E, ETD_EH, ETD_QH, ETD_F1, ETD_F2, ETD_F3 = range(6)
 # Scalar value of each function for the states outside the beam blocks (A = 0).
@@ -318,21 +321,16 @@ def apply_fn(i, A, C, h, src, dst, N, n_state, add):
 
 
 @njit(cache=True)
-def etd_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws, refresh):
-    """One ETDRK4 step of size ``h``, in place. ``ws``: ``workspace`` rows.
+def etd_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws):
+    """One ETDRK4 step of size ``h``, in place, with the blocks in ``ws``.
 
-    ``refresh`` recomputes the frozen axial terms and the block
-    coefficients at ``x``; otherwise those in ``ws`` are reused, which is
-    still exact (any frozen value is), only the explicit remainder grows.
+    ``prepare_blocks`` must have been called for ``x`` (``advance`` does).
     """
     ns = x.shape[0]
     n1, na, nb, nc, a, b = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5]
     acc, work, s_add, g_add = ws[6], ws[7], ws[8], ws[9]
     A = ws[10:12]
     C = ws[12:24]
-    if refresh:
-        frozen_axial(axial_measure(x, modal, N), modal, sc, N, s_add, g_add)
-        block_coefficients(modal, sc[S_INV_MASS], s_add, g_add, h, A, C, N)
     args = (modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, acc, work)
     explicit_rhs(x, n1, *args)
     apply_fn(ETD_EH, A, C, h, x, a, N, ns, False)
@@ -359,9 +357,35 @@ def etd_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws, refresh):
         x[i] = a[i]
 
 
+@njit(cache=True)
+def prepare_blocks(x, modal, sc, N, h, ws, S_tol):
+    """Make the frozen axial terms and block coefficients in ``ws`` fit ``x``.
+
+    The frozen value is ``S`` rounded to a multiple of ``S_tol``, so each
+    step is a function of its own state only (bit-for-bit reproducible
+    whatever was computed before); the coefficients are cached per level
+    in ``ws[WS_META]`` and rebuilt only when the level changes.
+    """
+    level = 0.0
+    if int(sc[S_NL]) != 0:
+        level = math.floor(axial_measure(x, modal, N) / S_tol + 0.5)
+    meta = ws[WS_META]
+    if meta[1] == 1.0 and meta[0] == level:
+        return
+    frozen_axial(level * S_tol, modal, sc, N, ws[8], ws[9])
+    block_coefficients(modal, sc[S_INV_MASS], ws[8], ws[9], h, ws[10:12], ws[12:24], N)
+    meta[0] = level
+    meta[1] = 1.0 if math.isfinite(level) else 0.0
+
+
 def workspace(n_state: int, n_modes: int, n_quad: int) -> np.ndarray:
-    """Scratch rows for ``etd_step``: 24 rows of ``max(n_state, n_quad)``."""
-    return np.zeros((24, max(n_state, n_quad, n_modes)))
+    """Scratch rows for one system and step size: 27 rows of ``max(n_state, n_quad)``.
+
+    Rows 0-7 stage vectors and scratch, 8-9 frozen axial terms, 10-23 block
+    coefficients, ``WS_META`` their cache key, 25-26 zeros for ``full_rhs``.
+    A workspace belongs to one ``(params, dt)``: do not share it across them.
+    """
+    return np.zeros((WS_ROWS, max(n_state, n_quad, n_modes)))
 
 
 @njit(cache=True)
@@ -380,20 +404,11 @@ def advance(x, n_sub, h, modal, P, L, D1, wq, sc, u, c, Fa, ws, stats, rec, rec_
     for i in range(N_STATS):
         stats[i] = 0.0
     tmd = sc[S_TMD] > 0.0
-    nonlinear = int(sc[S_NL]) != 0
     k = 0
-    S_frozen = 0.0
     S_tol = refresh_tolerance(modal, sc, N, h)
     for step in range(n_sub):
-        # Blocks are rebuilt at the start of every call (so a call depends on
-        # its arguments only) and when the axial measure has drifted so far
-        # that the explicit remainder could limit the step.
-        refresh = step == 0
-        if nonlinear and not refresh:
-            refresh = abs(axial_measure(x, modal, N) - S_frozen) > S_tol
-        if refresh:
-            S_frozen = axial_measure(x, modal, N)
-        etd_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws, refresh)
+        prepare_blocks(x, modal, sc, N, h, ws, S_tol)
+        etd_step(x, h, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, ws)
         ok = True
         for i in range(ns):
             if not math.isfinite(x[i]):
@@ -449,10 +464,8 @@ def full_rhs(x, dx, modal, P, L, D1, wq, sc, u, c, Fa, ws):
     """The complete ``x' = f(x)`` (for ``solve_ivp`` and tests)."""
     N = modal.shape[1]
     Nw = P.shape[0]
-    acc, work, s_add, g_add = ws[6], ws[7], ws[8], ws[9]
-    for n in range(N):
-        s_add[n] = 0.0
-        g_add[n] = 0.0
+    # rows 25-26 stay zero: nothing frozen, and the cached blocks are untouched
+    acc, work, s_add, g_add = ws[6], ws[7], ws[WS_META + 1], ws[WS_META + 2]
     explicit_rhs(x, dx, modal, P, L, D1, wq, sc, N, Nw, u, c, Fa, s_add, g_add, acc, work)
     for n in range(N):
         dx[n] = x[N + n]
