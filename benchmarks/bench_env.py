@@ -1,0 +1,151 @@
+"""Environment throughput: env.step() per second, warm, against solve_ivp.
+
+Measures on the default system (u = 1, semi-active, random actions):
+
+- the first reset + step of a fresh process (numba compile, or cache load
+  when the on-disk cache is warm), reported apart from the throughput;
+- single-environment ``env.step()`` per second through ``gym.make`` (with
+  the TimeLimit, OrderEnforcing and PassiveEnvChecker wrappers), and on
+  ``env.unwrapped``;
+- ``BeamTMDVecEnv`` env-steps per second for B = 1, 16, 256, with the
+  serial and the threaded (``prange``) kernel;
+- the same simulated time integrated by scipy ``solve_ivp`` (DOP853, rtol
+  1e-8, atol 1e-10) on the same right-hand side (``Simulator.rhs``), once in
+  one call with the damping held, and once restarted every control interval
+  as an environment built on solve_ivp would be; with the speed-up ratio.
+
+Prints; asserts nothing (the machine may be shared). Each rate is given
+per wall-clock second and per CPU second of this process (``process_time``,
+summed over threads): on a loaded machine the second is the steadier
+figure. Targets: >= 10,000 single steps/s, >= 100,000 batched env-steps/s,
+>= 100x solve_ivp.
+
+Run: ``python benchmarks/bench_env.py [--seconds 2] [--sim-time 10]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import gymnasium as gym
+import numba
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import vivenv  # noqa: F401  (registers the environment)
+from vivenv.vector import BeamTMDVecEnv
+
+ENV_ID = "vivenv/BeamTMD-v0"
+RTOL, ATOL = 1e-8, 1e-10
+
+
+def first_call_seconds() -> float:
+    t0 = time.perf_counter()
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    venv = BeamTMDVecEnv(2, seed=0, parallel=True)
+    venv.reset()
+    venv.step(np.zeros((2, 1), np.float32))
+    return time.perf_counter() - t0
+
+
+def clocks() -> np.ndarray:
+    return np.array([time.perf_counter(), time.process_time()])
+
+
+def rates(count: float, start: np.ndarray) -> str:
+    wall, cpu = clocks() - start
+    return f"{count / wall:10,.0f} /s wall {count / cpu:10,.0f} /CPU-s"
+
+
+def single_rate(env: gym.Env, seconds: float) -> str:
+    actions = np.random.default_rng(0).uniform(-1, 1, (1000, 1)).astype(np.float32)
+    env.reset(seed=0)
+    n, t0 = 0, clocks()
+    while time.perf_counter() - t0[0] < seconds:
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        n += len(actions)
+    return rates(n, t0)
+
+
+def batched_rate(B: int, parallel: bool, seconds: float) -> str:
+    venv = BeamTMDVecEnv(B, seed=0, parallel=parallel)
+    venv.reset()
+    actions = np.random.default_rng(0).uniform(-1, 1, (8, B, 1)).astype(np.float32)
+    venv.step(actions[0])  # warm
+    n, t0 = 0, clocks()
+    while time.perf_counter() - t0[0] < seconds:
+        venv.step(actions[n % 8])
+        n += 1
+    return rates(n * B, t0)
+
+
+def env_time(n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """(wall, CPU) time of ``n_steps`` unwrapped steps holding the passive action."""
+    env = gym.make(ENV_ID).unwrapped
+    env.reset(seed=0)
+    a = np.array([env.damping_to_action(env.params.c)], np.float32)
+    t0 = clocks()
+    for _ in range(n_steps):
+        env.step(a)
+    return clocks() - t0, env.state
+
+
+def ivp_time(n_steps: int, restart: bool) -> tuple[np.ndarray, np.ndarray, int]:
+    """(wall, CPU) time of solve_ivp over the same interval (same x0, u, held c)."""
+    env = gym.make(ENV_ID).unwrapped
+    env.reset(seed=0)
+    sim, u, c = env.sim, env.flow_speed, env.action_to_damping(env.damping_to_action(env.params.c))
+    x, dt, nfev = env.state, env.control_dt, 0
+    spans = [(k * dt, (k + 1) * dt) for k in range(n_steps)] if restart else [(0, n_steps * dt)]
+    t0 = clocks()
+    for span in spans:
+        sol = solve_ivp(lambda _t, y: sim.rhs(y, u, c), span, x, method="DOP853",
+                        rtol=RTOL, atol=ATOL)  # fmt: skip
+        x, nfev = sol.y[:, -1], nfev + sol.nfev
+    return clocks() - t0, x, nfev
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=2.0, help="time per throughput case")
+    parser.add_argument("--sim-time", type=float, default=10.0, help="span of the solve_ivp test")
+    args = parser.parse_args()
+    print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}")
+    first = first_call_seconds()
+    print(f"first reset+step, single and batched (compile or cache load): {first:.2f} s")
+    print(f"numba threading layer: {numba.threading_layer()}")
+
+    env = gym.make(ENV_ID)
+    cfg = env.unwrapped.config
+    print(f"control_dt {cfg.control_dt}, dt {cfg.dt:g}, {cfg.n_sub} integration steps per env step")
+    print(f"single env steps, gym.make:     {single_rate(env, args.seconds)}")
+    print(f"single env steps, unwrapped:    {single_rate(env.unwrapped, args.seconds)}")
+    for B in (1, 16, 256):
+        for parallel in (False, True):
+            label = f"B={B}, {'prange' if parallel else 'serial'}"
+            print(f"vec env-steps, {label:<16s} {batched_rate(B, parallel, args.seconds)}")
+
+    n_steps = int(round(args.sim_time / cfg.control_dt))
+    t_env, x_env = env_time(n_steps)
+    scale = np.max(np.abs(x_env))
+    print(f"\n{args.sim_time:g} time units = {n_steps} env steps: "
+          f"env {t_env[0] * 1e3:.1f} ms wall, {t_env[1] * 1e3:.1f} ms CPU")  # fmt: skip
+    for restart in (False, True):
+        t_ivp, x_ivp, nfev = ivp_time(n_steps, restart)
+        label = "restarted every interval" if restart else "one call, c held"
+        err = np.max(np.abs(x_ivp - x_env)) / scale
+        wall, cpu = t_ivp / t_env
+        print(f"solve_ivp DOP853 rtol {RTOL:g} ({label}): {t_ivp[0] * 1e3:.0f} ms wall, "
+              f"{nfev} RHS calls; ratio {wall:.0f}x wall, {cpu:.0f}x CPU; "
+              f"max state difference {err:.1e} of max|x|")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,408 @@
+"""BeamTMDEnv: API conformance, semantics against the simulator, determinism, pickling."""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+import warnings
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")  # the "human" render mode must not need a display
+
+import gymnasium as gym  # noqa: E402
+from gymnasium.utils.env_checker import check_env as gym_check_env  # noqa: E402
+
+import vivenv  # noqa: E402
+from vivenv import _batch  # noqa: E402
+from vivenv._core import ENV_DT, ETA_REF  # noqa: E402
+from vivenv.env import BeamTMDEnv  # noqa: E402
+from vivenv.model import M_PHI_MID, midspan_displacement, stroke  # noqa: E402
+
+ENV_ID = "vivenv/BeamTMD-v0"
+CONTROLS = ("semi-active", "active")
+ABSORBERS = ("tmd", "none")
+# check_env's only complaint: the documented unbounded physical channels.
+INFINITE_BOUND = "A Box observation space m"
+
+
+def rollout(env, actions, seed):
+    """Observations, rewards and infos of one seeded episode prefix."""
+    obs, info = env.reset(seed=seed)
+    out = [(obs, 0.0, info)]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append((obs, r, info))
+        if term or trunc:
+            break
+    return out
+
+
+def assert_same(run1, run2):
+    assert len(run1) == len(run2)
+    for (o1, r1, i1), (o2, r2, i2) in zip(run1, run2, strict=True):
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+        assert i1 == i2
+
+
+def random_actions(n, seed=0):
+    return np.random.default_rng(seed).uniform(-1, 1, (n, 1)).astype(np.float32)
+
+
+# ---------------------------------------------------------------- registration
+def test_registered_with_versioned_id_and_time_limit():
+    spec = gym.spec(ENV_ID)
+    assert spec.entry_point == "vivenv.env:BeamTMDEnv"
+    assert spec.max_episode_steps == 1000
+    env = gym.make(ENV_ID)
+    assert isinstance(env.unwrapped, BeamTMDEnv)
+    env.close()
+
+
+def test_import_does_not_load_torch_or_sb3():
+    code = (
+        "import sys, vivenv, gymnasium as gym; gym.make('vivenv/BeamTMD-v0').reset(seed=0); "
+        "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    import vivenv.env
+    import vivenv.vector
+
+    for module in (vivenv.env, vivenv.vector):
+        assert doctest.testmod(module).failed == 0
+
+
+# ---------------------------------------------------------------- checkers
+@pytest.mark.parametrize("control", CONTROLS)
+@pytest.mark.parametrize("absorber", ABSORBERS)
+def test_gymnasium_and_sb3_checkers(control, absorber):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(ENV_ID, control=control, absorber=absorber, include_flow_speed=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(env.unwrapped)
+        sb3_check_env(env.unwrapped)
+    unexpected = [str(w.message) for w in caught if INFINITE_BOUND not in str(w.message)]
+    assert unexpected == []
+    env.close()
+
+
+def test_full_observation_passes_checker():
+    env = gym.make(ENV_ID, observation="full", control="active")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=f".*{INFINITE_BOUND}")
+        gym_check_env(env.unwrapped)
+
+
+# ---------------------------------------------------------------- semantics
+def test_step_is_the_simulator_with_held_controls():
+    env = BeamTMDEnv(flow_speed=1.2, warmup=5.0)
+    env.reset(seed=3)
+    x = env.state
+    a = 0.3
+    obs, reward, *_, info = env.step(np.array([a], np.float32))
+    c = env.action_to_damping(np.float32(a))
+    sim = env.sim
+    stats = sim.advance(x, env.config.n_sub, 1.2, c=c)
+    np.testing.assert_array_equal(env.state, x)
+    assert reward == -stats[0] / ETA_REF**2
+    assert info["damping"] == c and info["force"] == 0.0
+    assert info["power"] == stats[2]
+    assert info["time"] == pytest.approx(env.control_dt)
+
+
+def test_observation_is_scaled_physics():
+    env = BeamTMDEnv(flow_speed=1.1, warmup=5.0, observation="full", include_flow_speed=True)
+    env.reset(seed=1)
+    obs, *_ = env.step(np.array([-0.5], np.float32))
+    asm, x = env.sim.asm, env.state
+    phys = obs.astype(np.float64) * env.obs_scale
+    N = asm.n_modes
+    c = env.action_to_damping(-0.5)
+    acc = env.sim.rhs(x, 1.1, c=c)[N : 2 * N]
+    expected = [
+        midspan_displacement(asm, x),
+        x[asm.sl_v] @ asm.modal[M_PHI_MID],
+        acc @ asm.modal[M_PHI_MID],
+        stroke(asm, x),
+    ]
+    np.testing.assert_allclose(phys[:4], expected, rtol=1e-6)
+    np.testing.assert_allclose(phys[6 : 6 + asm.n_state], x, rtol=1e-6, atol=1e-12)
+    assert obs[5] == -0.5 and obs[-1] == np.float32(1.1)
+    assert env.obs_names[:6] == ("eta", "eta_dot", "eta_ddot", "stroke", "stroke_rate", "action")
+    assert len(env.obs_names) == obs.shape[0] == 6 + asm.n_state + 1
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+
+
+def test_action_maps():
+    env = BeamTMDEnv(c_min=0.1, c_max=2.0, F_max=0.4)
+    assert env.action_to_damping(-1) == pytest.approx(0.1)
+    assert env.action_to_damping(1) == pytest.approx(2.0)
+    assert env.action_to_damping(7) == pytest.approx(2.0)
+    assert env.damping_to_action(env.action_to_damping(0.25)) == pytest.approx(0.25)
+    assert env.damping_to_action(100.0) == 1.0
+    assert env.force_to_action(0.2) == pytest.approx(0.5)
+    assert env.force_to_action(-3.0) == -1.0
+    assert env.action_to_force(0.5) == pytest.approx(0.2)
+
+
+def test_active_control_force_and_effort():
+    env = BeamTMDEnv(control="active", effort_weight=0.3, flow_speed=1.0)
+    env.reset(seed=0)
+    x = env.state
+    obs, reward, *_, info = env.step(np.array([2.0], np.float32))  # clipped to 1
+    assert info["force"] == env.config.F_max and info["damping"] == env.params.c
+    stats = env.sim.advance(x, env.config.n_sub, 1.0, c=env.params.c, Fa=env.config.F_max)
+    assert reward == -stats[0] / ETA_REF**2 - 0.3
+    assert obs[5] == 1.0
+
+
+@pytest.mark.parametrize("control", CONTROLS)
+def test_bare_beam_ignores_the_action(control):
+    runs = [
+        rollout(BeamTMDEnv(absorber="none", control=control), np.full((30, 1), a, np.float32), 4)
+        for a in (-1.0, 1.0)
+    ]
+    for (o1, r1, i1), (o2, r2, i2) in zip(*runs, strict=True):
+        np.testing.assert_array_equal(o1[:5], o2[:5])
+        assert r1 == r2 and i1["eta_mid"] == i2["eta_mid"]
+        assert o1[3] == 0.0 and i1["damping"] == 0.0 and i1["force"] == 0.0
+
+
+def test_eta_ref_makes_locked_in_bare_beam_score_about_minus_one():
+    # The documented calibration: at the peak of lock-in (u = 1.2) the
+    # uncontrolled, developed bare beam scores about -1 per step.
+    env = BeamTMDEnv(absorber="none", flow_speed=1.2, warmup=100.0)
+    env.reset(seed=0)
+    rewards = [env.step(np.zeros(1, np.float32))[1] for _ in range(400)]
+    assert -1.25 < np.mean(rewards) < -0.8
+
+
+def test_integration_step_divides_control_interval():
+    env = BeamTMDEnv()
+    assert env.sim.dt == ENV_DT == 0.0125
+    assert env.config.n_sub * env.sim.dt == pytest.approx(env.control_dt, rel=1e-12)
+    assert BeamTMDEnv(dt=0.0025).config.n_sub == 10
+    auto = BeamTMDEnv(control_dt=0.03, dt=None).sim.dt
+    assert auto <= ENV_DT and (0.03 / auto) == pytest.approx(round(0.03 / auto))
+    with pytest.raises(ValueError, match=r"control_dt=0.025 must be a whole number .* dt=0.002"):
+        BeamTMDEnv(dt=0.002)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "exc", "match"),
+    [
+        ({"control": "passive"}, ValueError, "control must be one of .* got 'passive'"),
+        ({"absorber": "mtmd"}, ValueError, "absorber must be one of .* got 'mtmd'"),
+        ({"observation": "pixels"}, ValueError, "observation must be one of .* got 'pixels'"),
+        ({"c_min": 1.0, "c_max": 0.5}, ValueError, r"c_max must be > c_min=1.0, got 0.5"),
+        ({"c_min": -0.1}, ValueError, r"c_min must be >= 0, got -0.1"),
+        ({"F_max": 0.0}, ValueError, r"F_max must be > 0, got 0.0"),
+        ({"flow_speed": -1.0}, ValueError, r"flow_speed must be >= 0, got -1.0"),
+        ({"flow_speed": float("nan")}, ValueError, r"flow_speed must be finite, got nan"),
+        ({"stroke_limit": 0}, ValueError, r"stroke_limit must be > 0, got 0"),
+        ({"eta_ref": "big"}, TypeError, r"eta_ref must be a real number, got 'big'"),
+        ({"warmup": -2.0}, ValueError, r"warmup must be >= 0, got -2.0"),
+        ({"params": 3}, TypeError, r"params must be a SystemParams, a preset name or None, got 3"),
+        ({"params": "nope"}, ValueError, r"unknown preset 'nope'"),
+        ({"include_flow_speed": 1}, TypeError, r"include_flow_speed must be a bool, got 1"),
+        ({"render_mode": "ansi"}, ValueError, r"render_mode must be None or one of .* 'ansi'"),
+    ],
+)
+def test_invalid_arguments(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        BeamTMDEnv(**kwargs)
+
+
+def test_params_preset_and_absorber_override():
+    env = BeamTMDEnv(params="in-vacuo", absorber="none")
+    assert env.params.absorber == "none" and env.params.m_a == 0.0
+    assert env.params.omega_1 == pytest.approx(np.pi**2)
+
+
+def test_bad_actions_raise_and_leave_the_state():
+    env = BeamTMDEnv()
+    env.reset(seed=0)
+    env.step(np.array([0.2], np.float32))
+    x = env.state
+    with pytest.raises(ValueError, match=r"action must be finite, got array\(\[nan\]"):
+        env.step(np.array([np.nan], np.float32))
+    with pytest.raises(ValueError, match=r"action must be one number of shape \(1,\), got"):
+        env.step(np.zeros(2))
+    np.testing.assert_array_equal(env.state, x)
+    assert env.last_action == pytest.approx(0.2)
+    assert env.step(0.1)[0][5] == pytest.approx(0.1)  # a bare number is accepted
+
+
+# ---------------------------------------------------------------- episodes
+def test_reset_draws_wake_from_np_random_and_is_reproducible():
+    env = BeamTMDEnv()
+    asm = env.sim.asm
+    env.reset(seed=5)
+    x1 = env.state
+    env.reset(seed=5)
+    np.testing.assert_array_equal(env.state, x1)
+    env.reset(seed=6)
+    assert not np.array_equal(env.state, x1)
+    q = x1[asm.sl_q]
+    assert np.all(q == q[0]) and np.all(x1[: 2 * asm.n_modes + 2] == 0.0)
+    amp = np.hypot(q[0], x1[asm.sl_qd][0] / (env.params.Omega_0s * env.flow_speed))
+    assert 0.05 <= amp <= 0.15
+
+
+@pytest.mark.parametrize("control", CONTROLS)
+def test_same_seed_same_trajectory_bit_for_bit(control):
+    actions = random_actions(150)
+    runs = [rollout(gym.make(ENV_ID, control=control), actions, seed=11) for _ in range(2)]
+    assert_same(*runs)
+    # and an unseeded second episode continues the seeded stream identically
+    envs = [gym.make(ENV_ID, control=control) for _ in range(2)]
+    for env in envs:
+        rollout(env, actions[:5], seed=2)
+    assert_same(*(rollout(env, actions[:20], seed=None) for env in envs))
+
+
+def test_reset_options():
+    env = BeamTMDEnv()
+    _, info = env.reset(seed=0, options={"flow_speed": 1.3})
+    assert info["flow_speed"] == 1.3 and env.flow_speed == 1.3
+    env.reset(seed=0)
+    assert env.flow_speed == 1.3  # persists until changed
+    env.set_flow_speed(0.7)
+    assert env.step(np.zeros(1, np.float32))[4]["flow_speed"] == 0.7
+    x0 = np.zeros(env.sim.n_state)
+    x0[0] = 0.01
+    env.reset(options={"state": x0})
+    np.testing.assert_array_equal(env.state, x0)
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['speed'\]"):
+        env.reset(options={"speed": 1.0})
+    with pytest.raises(ValueError, match=r"flow_speed must be >= 0, got -0.5"):
+        env.set_flow_speed(-0.5)
+
+
+def test_warmup_develops_the_vibration():
+    env = BeamTMDEnv(absorber="none", flow_speed=1.2, warmup=30.0)
+    obs, info = env.reset(seed=0)
+    peak = max(abs(env.step(np.zeros(1, np.float32))[4]["eta_mid"]) for _ in range(40))
+    assert peak > 0.02  # the developed lock-in amplitude (~0.033), not the initial rest
+
+
+def test_stroke_limit_terminates_and_time_limit_truncates():
+    env = gym.make(ENV_ID, stroke_limit=1e-7, flow_speed=1.2, warmup=10.0)
+    env.reset(seed=0)
+    _, _, terminated, truncated, info = env.step(np.zeros(1, np.float32))
+    assert terminated and not truncated and info["termination_reason"] == "stroke_limit"
+    env = gym.make(ENV_ID, max_episode_steps=3)
+    env.reset(seed=0)
+    flags = [env.step(np.zeros(1, np.float32))[2:4] for _ in range(3)]
+    assert flags == [(False, False), (False, False), (False, True)]
+
+
+def test_divergence_terminates_with_rolled_back_state():
+    env = BeamTMDEnv(failure_penalty=50.0)
+    x0 = np.zeros(env.sim.n_state)
+    x0[env.sim.asm.sl_q] = 1e6  # a wake far outside its limit cycle blows up
+    env.reset(options={"state": x0})
+    obs, reward, terminated, _, info = env.step(np.zeros(1, np.float32))
+    assert terminated and info["termination_reason"] == "diverged"
+    np.testing.assert_array_equal(env.state, x0)
+    assert np.all(np.isfinite(obs)) and reward <= -50.0
+
+
+def test_one_compiled_call_per_step(monkeypatch):
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    calls = []
+    kernel = _batch.step_rows
+    monkeypatch.setattr(_batch, "step_rows", lambda *a: calls.append(1) or kernel(*a))
+    for _ in range(5):
+        env.step(np.zeros(1, np.float32))
+    assert len(calls) == 5
+
+
+# ---------------------------------------------------------------- pickling
+def test_pickle_mid_episode_restores_the_trajectory():
+    env = gym.make(ENV_ID, control="active")
+    actions = random_actions(40, seed=3)
+    env.reset(seed=9)
+    for a in actions[:20]:
+        env.step(a)
+    clone = pickle.loads(pickle.dumps(env))
+    for a in actions[20:]:
+        o1, r1, *_ = env.step(a)
+        o2, r2, *_ = clone.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        assert r1 == r2
+
+
+# ---------------------------------------------------------------- rendering
+def test_rgb_frame_shows_the_deflection_and_absorber():
+    env = BeamTMDEnv(render_mode="rgb_array")
+    asm = env.sim.asm
+    x0 = np.zeros(asm.n_state)
+    x0[0] = ETA_REF  # first mode up: midspan deflects up
+    env.reset(options={"state": x0})
+    frame = env.render()
+    assert frame.shape == (240, 480, 3) and frame.dtype == np.uint8
+    r = env._renderer
+    blue = np.all(frame == (30, 60, 160), axis=-1)
+    col = 300  # off midspan, clear of the absorber's suspension
+    rows = np.flatnonzero(blue[:, col])
+    xi = (col - 40) / r.span_px
+    lift = r.exaggeration * r.span_px * ETA_REF * np.sqrt(2) * np.sin(np.pi * xi)
+    assert lift > 20 and abs(rows.mean() - (r.row0 - lift)) < 1.5
+    assert np.any(np.all(frame == (200, 40, 40), axis=-1))  # the absorber mass
+    bare = BeamTMDEnv(render_mode="rgb_array", absorber="none")
+    bare.reset(options={"state": x0})
+    assert not np.any(np.all(bare.render() == (200, 40, 40), axis=-1))
+
+
+def test_render_modes_and_close_twice():
+    env = BeamTMDEnv(render_mode="human")
+    env.reset(seed=0)
+    assert env.render() is None
+    env.step(np.zeros(1, np.float32))
+    pickle.dumps(env)  # the window is not pickled
+    env.close()
+    env.close()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert BeamTMDEnv().render() is None
+    assert any("render_mode" in str(w.message) for w in caught)
+
+
+# ---------------------------------------------------------------- SB3
+def test_runs_under_subproc_vec_env():
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    # "module:id" makes gym.make import vivenv in the fresh worker processes.
+    venv = make_vec_env(f"vivenv:{ENV_ID}", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
+    obs = venv.reset()
+    for _ in range(5):
+        obs, rewards, dones, infos = venv.step(np.zeros((2, 1), np.float32))
+    assert obs.shape == (2, 6) and np.all(rewards <= 0) and "eta_mid" in infos[0]
+    venv.close()
+
+
+@pytest.mark.slow
+def test_ppo_smoke_on_random_flow_speed():
+    from stable_baselines3 import PPO
+
+    from vivenv.wrappers import RandomFlowSpeed
+
+    env = RandomFlowSpeed(gym.make(ENV_ID, max_episode_steps=200), low=0.8, high=1.4)
+    model = PPO("MlpPolicy", env, n_steps=512, batch_size=128, n_epochs=2, seed=0, device="cpu")
+    model.learn(total_timesteps=2048)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert env.action_space.contains(action.astype(np.float32))

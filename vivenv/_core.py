@@ -1,0 +1,361 @@
+"""Configuration, observation layout and reset draws shared by the environments.
+
+``BeamTMDEnv`` (one system) and ``BeamTMDVecEnv`` (many copies) use this one
+implementation: the keyword arguments are validated into an ``EnvConfig``,
+the observation layout and scales come from ``observation_layout``, the
+random initial state from ``draw_reset``, and the per-step control mapping,
+reward and observation are computed by the compiled ``vivenv._batch``
+kernels from the array that ``kernel_config`` packs. The model never imports
+gymnasium; this module does not either.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .model import Assembled
+from .params import ABSORBERS, SystemParams, preset
+
+CONTROL_MODES = ("semi-active", "active")
+OBSERVATION_MODES = ("sensors", "full")
+
+#: Reward scale: the rms of ``eta(1/2)`` of the bare beam (default preset,
+#: ``absorber="none"``) at the peak of its lock-in range. Measured with
+#: ``Simulator(SystemParams(absorber="none")).simulate(300.0, u)`` from the
+#: default initial state, steady half, on u = 0.90, 0.95, ..., 1.45: the rms
+#: peaks at u = 1.20-1.25 at 0.0234 (max |eta| 0.0334, so rms = max / 1.43,
+#: close to the harmonic max / sqrt(2)); the same three digits with
+#: dt = 5e-3 (ETDRK4) and dt = 0.025/13 (the earlier Lawson RK4). A
+#: locked-in bare beam therefore scores about -1 per step
+#: (``tests/test_env.py``); at the default u = 1.0 (rms 0.0192) about -0.67.
+ETA_REF = 0.0234
+
+DEFAULT_CONTROL_DT = 0.025
+#: Default integration step of the environments: two ETDRK4 steps per
+#: control interval. With a damper switching between c_min and c_max the
+#: midspan response differs from a 40-steps-per-interval reference by
+#: 6.6e-4 of its amplitude over 30 time units (2.6e-4 at ``DEFAULT_DT`` =
+#: 5e-3), far below the model's own uncertainty, for 2.5 times the speed.
+ENV_DT = 0.0125
+#: Range of the random initial wake amplitude (the beam starts at rest).
+WAKE_AMPLITUDE_RANGE = (0.05, 0.15)
+#: Scale of the wake variables in the "full" observation: the free van der
+#: Pol limit cycle has amplitude 2.
+WAKE_SCALE = 2.0
+SENSOR_NAMES = ("eta", "eta_dot", "eta_ddot", "stroke", "stroke_rate", "action")
+RESET_OPTIONS = ("flow_speed", "flow_speed_range", "flow_speed_values", "state")
+# A control interval is a whole number of steps dt if the ratio is within this.
+_WHOLE_TOL = 1e-9
+
+# Indices into the kernel configuration array (``kernel_config``).
+(KC_ACTIVE, KC_TMD, KC_C_MIN, KC_C_MAX, KC_F_MAX, KC_C_PASSIVE, KC_EFFORT, KC_ETA_REF,
+ KC_N_SUB, KC_DT, KC_STROKE_LIMIT, KC_FULL, KC_WITH_U, KC_PENALTY) = range(14)  # fmt: skip
+N_KC = 14
+# Columns of the per-row auxiliary output of the kernels.
+(AX_ETA, AX_ETA_DOT, AX_ETA_DDOT, AX_STROKE, AX_STROKE_RATE, AX_DAMPING, AX_FORCE, AX_POWER,
+ AX_MAX_STROKE, AX_ACT_POWER, AX_ACTION) = range(11)  # fmt: skip
+N_AUX = 11
+# Kernel status codes besides 0 (ok) and n > 0 (diverged after sub-step n).
+STATUS_BAD_ACTION = -1
+STATUS_STROKE = -2
+
+
+def _real(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return value
+
+
+def check_positive(name: str, value: Any) -> float:
+    """``value`` as a float; ValueError unless finite and > 0."""
+    v = _real(name, value)
+    if v <= 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    return v
+
+
+def check_nonnegative(name: str, value: Any) -> float:
+    """``value`` as a float; ValueError unless finite and >= 0."""
+    v = _real(name, value)
+    if v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+def _choice(name: str, value: Any, allowed: Sequence[str]) -> str:
+    if value not in allowed:
+        raise ValueError(f"{name} must be one of {tuple(allowed)}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Validated environment settings (see ``BeamTMDEnv`` for their meaning).
+
+    ``params.absorber`` already carries the ``absorber`` override; ``dt`` is
+    the integration step actually used and ``n_sub = control_dt / dt``.
+    """
+
+    params: SystemParams
+    control: str
+    flow_speed: float
+    control_dt: float
+    observation: str
+    include_flow_speed: bool
+    c_min: float
+    c_max: float
+    F_max: float
+    stroke_limit: float | None
+    eta_ref: float
+    effort_weight: float
+    dt: float
+    n_sub: int
+    warmup: float
+    failure_penalty: float
+
+    @property
+    def tmd(self) -> bool:
+        return self.params.absorber == "tmd"
+
+
+def _resolve_params(params: SystemParams | str | None, absorber: str) -> SystemParams:
+    _choice("absorber", absorber, ABSORBERS)
+    if params is None:
+        params = SystemParams()
+    elif isinstance(params, str):
+        params = preset(params)
+    elif not isinstance(params, SystemParams):
+        raise TypeError(f"params must be a SystemParams, a preset name or None, got {params!r}")
+    return params if params.absorber == absorber else params.replace(absorber=absorber)
+
+
+def _resolve_dt(control_dt: float, dt: float | None) -> tuple[float, int]:
+    """Integration step and sub-steps per control interval.
+
+    ``dt=None`` picks the largest step not above ``ENV_DT`` that divides
+    ``control_dt`` (useful when ``control_dt`` is not a multiple of it).
+    """
+    if dt is None:
+        n_sub = max(1, math.ceil(control_dt / ENV_DT - _WHOLE_TOL))
+        return control_dt / n_sub, n_sub
+    dt = check_positive("dt", dt)
+    ratio = control_dt / dt
+    n_sub = round(ratio)
+    if n_sub < 1 or abs(ratio - n_sub) > _WHOLE_TOL * ratio:
+        raise ValueError(
+            f"control_dt={control_dt!r} must be a whole number of integration steps "
+            f"dt={dt!r} (ratio {ratio:.9g}); pass dt=None to choose it automatically"
+        )
+    return control_dt / n_sub, n_sub
+
+
+def make_config(
+    *,
+    params: SystemParams | str | None = None,
+    control: str = "semi-active",
+    absorber: str = "tmd",
+    flow_speed: float = 1.0,
+    control_dt: float = DEFAULT_CONTROL_DT,
+    observation: str = "sensors",
+    include_flow_speed: bool = False,
+    c_min: float = 0.05,
+    c_max: float = 5.0,
+    F_max: float = 0.5,
+    stroke_limit: float | None = None,
+    eta_ref: float = ETA_REF,
+    effort_weight: float = 0.1,
+    dt: float | None = ENV_DT,
+    warmup: float = 0.0,
+    failure_penalty: float = 0.0,
+) -> EnvConfig:
+    """Validate the environment's keyword arguments (ValueError / TypeError)."""
+    p = _resolve_params(params, absorber)
+    _choice("control", control, CONTROL_MODES)
+    _choice("observation", observation, OBSERVATION_MODES)
+    if not isinstance(include_flow_speed, (bool, np.bool_)):
+        raise TypeError(f"include_flow_speed must be a bool, got {include_flow_speed!r}")
+    c_min = check_nonnegative("c_min", c_min)
+    c_max = check_positive("c_max", c_max)
+    if c_max <= c_min:
+        raise ValueError(f"c_max must be > c_min={c_min!r}, got {c_max!r}")
+    if stroke_limit is not None:
+        stroke_limit = check_positive("stroke_limit", stroke_limit)
+    control_dt = check_positive("control_dt", control_dt)
+    dt_used, n_sub = _resolve_dt(control_dt, dt)
+    return EnvConfig(
+        params=p,
+        control=control,
+        flow_speed=check_nonnegative("flow_speed", flow_speed),
+        control_dt=control_dt,
+        observation=observation,
+        include_flow_speed=bool(include_flow_speed),
+        c_min=c_min,
+        c_max=c_max,
+        F_max=check_positive("F_max", F_max),
+        stroke_limit=stroke_limit,
+        eta_ref=check_positive("eta_ref", eta_ref),
+        effort_weight=check_nonnegative("effort_weight", effort_weight),
+        dt=dt_used,
+        n_sub=n_sub,
+        warmup=check_nonnegative("warmup", warmup),
+        failure_penalty=check_nonnegative("failure_penalty", failure_penalty),
+    )
+
+
+def observation_layout(cfg: EnvConfig, asm: Assembled) -> tuple[tuple[str, ...], np.ndarray]:
+    """Names and scales of the observation entries (``obs * scale`` = physical).
+
+    Returns
+    -------
+    names : tuple of str
+    scale : ndarray, shape (n_obs,), float64
+    """
+    e, w1 = cfg.eta_ref, cfg.params.omega_1
+    names = list(SENSOR_NAMES)
+    scale = [e, e * w1, e * w1 * w1, e, e * w1, 1.0]
+    if cfg.observation == "full":
+        N, Nw = asm.n_modes, asm.n_wake
+        names += [f"y_{n + 1}" for n in range(N)] + [f"y_dot_{n + 1}" for n in range(N)]
+        names += ["zeta", "zeta_dot"]
+        names += [f"q_{j + 1}" for j in range(Nw)] + [f"q_dot_{j + 1}" for j in range(Nw)]
+        scale += [e] * N + [e * w1] * N + [e, e * w1]
+        scale += [WAKE_SCALE] * Nw + [WAKE_SCALE * w1] * Nw
+    if cfg.include_flow_speed:
+        names.append("u")
+        scale.append(1.0)
+    return tuple(names), np.array(scale, dtype=np.float64)
+
+
+def observation_bounds(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds: ``action`` in [-1, 1], ``u`` in [0, inf), the rest unbounded."""
+    low = np.full(len(names), -np.inf, dtype=np.float32)
+    high = np.full(len(names), np.inf, dtype=np.float32)
+    i = names.index("action")
+    low[i], high[i] = -1.0, 1.0
+    if "u" in names:
+        low[names.index("u")] = 0.0
+    return low, high
+
+
+def kernel_config(cfg: EnvConfig) -> np.ndarray:
+    """Pack ``cfg`` into the float64 array the ``_batch`` kernels read."""
+    kc = np.zeros(N_KC)
+    kc[KC_ACTIVE] = 1.0 if cfg.control == "active" else 0.0
+    kc[KC_TMD] = 1.0 if cfg.tmd else 0.0
+    kc[KC_C_MIN], kc[KC_C_MAX], kc[KC_F_MAX] = cfg.c_min, cfg.c_max, cfg.F_max
+    kc[KC_C_PASSIVE] = cfg.params.c
+    kc[KC_EFFORT] = cfg.effort_weight
+    kc[KC_ETA_REF] = cfg.eta_ref
+    kc[KC_N_SUB] = cfg.n_sub
+    kc[KC_DT] = cfg.dt
+    kc[KC_STROKE_LIMIT] = np.inf if cfg.stroke_limit is None else cfg.stroke_limit
+    kc[KC_FULL] = 1.0 if cfg.observation == "full" else 0.0
+    kc[KC_WITH_U] = 1.0 if cfg.include_flow_speed else 0.0
+    kc[KC_PENALTY] = cfg.failure_penalty
+    return kc
+
+
+def action_to_damping(cfg: EnvConfig, a: float) -> float:
+    """Semi-active map ``c = c_min + (a + 1)/2 (c_max - c_min)``, ``a`` clipped to [-1, 1]."""
+    a = min(max(float(a), -1.0), 1.0)
+    return cfg.c_min + (a + 1.0) * 0.5 * (cfg.c_max - cfg.c_min)
+
+
+def damping_to_action(cfg: EnvConfig, c: float) -> float:
+    """Inverse of ``action_to_damping``, clipped to [-1, 1]."""
+    a = 2.0 * (float(c) - cfg.c_min) / (cfg.c_max - cfg.c_min) - 1.0
+    return min(max(a, -1.0), 1.0)
+
+
+def initial_action(cfg: EnvConfig) -> float:
+    """The action equivalent of the passive absorber used before the first step."""
+    return damping_to_action(cfg, cfg.params.c) if cfg.control == "semi-active" else 0.0
+
+
+def passive_controls(cfg: EnvConfig) -> tuple[float, float]:
+    """``(c, F)`` held during warm-up and seen by the reset measurement."""
+    return (cfg.params.c if cfg.tmd else 0.0), 0.0
+
+
+def _flow_from_options(rng: np.random.Generator, options: Mapping[str, Any], u: float) -> float:
+    if options.get("flow_speed") is not None:
+        return check_nonnegative("flow_speed", options["flow_speed"])
+    if options.get("flow_speed_range") is not None:
+        low, high = check_flow_range(options["flow_speed_range"])
+        return float(rng.uniform(low, high))
+    if options.get("flow_speed_values") is not None:
+        values = check_flow_values(options["flow_speed_values"])
+        return float(values[rng.integers(len(values))])
+    return u
+
+
+def check_flow_range(value: Any) -> tuple[float, float]:
+    """A ``(low, high)`` flow-speed range with ``0 <= low <= high``."""
+    try:
+        low, high = value
+    except (TypeError, ValueError):
+        raise ValueError(f"flow_speed_range must be a pair (low, high), got {value!r}") from None
+    low = check_nonnegative("flow_speed_range low", low)
+    high = check_nonnegative("flow_speed_range high", high)
+    if high < low:
+        raise ValueError(f"flow_speed_range must have low <= high, got {value!r}")
+    return low, high
+
+
+def check_flow_values(value: Any) -> tuple[float, ...]:
+    """A non-empty sequence of flow speeds >= 0."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
+        raise ValueError(f"flow_speed_values must be a non-empty sequence, got {value!r}")
+    if len(value) == 0:
+        raise ValueError(f"flow_speed_values must be a non-empty sequence, got {value!r}")
+    return tuple(check_nonnegative("flow_speed_values entry", v) for v in value)
+
+
+def draw_reset(
+    rng: np.random.Generator,
+    cfg: EnvConfig,
+    asm: Assembled,
+    u: float,
+    options: Mapping[str, Any] | None,
+) -> tuple[float, np.ndarray]:
+    """Flow speed and initial state of a new episode, drawn from ``rng``.
+
+    Draw order (fixed, so equal seeds give equal episodes): the flow speed
+    if ``options`` asks for a random one, then the wake amplitude
+    ``A ~ U(WAKE_AMPLITUDE_RANGE)`` and phase ``phi ~ U(0, 2 pi)``. The beam
+    and absorber start at rest; every wake variable starts at
+    ``q = A cos(phi)``, ``q' = -A Omega_0s u sin(phi)`` (a point on the free
+    wake's small-amplitude oscillation). ``options["state"]`` replaces the
+    random state by a given one (no state draws).
+
+    Returns
+    -------
+    u : float
+    x0 : ndarray, shape (n_state,)
+    """
+    options = {} if options is None else options
+    if not isinstance(options, Mapping):
+        raise TypeError(f"options must be a dict or None, got {options!r}")
+    unknown = set(options) - set(RESET_OPTIONS)
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: {RESET_OPTIONS}")
+    u = _flow_from_options(rng, options, u)
+    if options.get("state") is not None:
+        x0 = np.array(options["state"], dtype=np.float64)
+        if x0.shape != (asm.n_state,) or not np.all(np.isfinite(x0)):
+            raise ValueError(f"options['state'] must be {asm.n_state} finite numbers, got {x0!r}")
+        return u, x0
+    amp = rng.uniform(*WAKE_AMPLITUDE_RANGE)
+    phase = rng.uniform(0.0, 2.0 * math.pi)
+    x0 = np.zeros(asm.n_state)
+    x0[asm.sl_q] = amp * math.cos(phase)
+    x0[asm.sl_qd] = -amp * cfg.params.Omega_0s * u * math.sin(phase)
+    return u, x0

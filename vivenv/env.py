@@ -1,0 +1,378 @@
+"""Gymnasium environment: vortex-induced vibration of a beam with a controllable damper."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from . import _batch, _core
+from ._core import (
+    AX_ACT_POWER,
+    AX_ACTION,
+    AX_DAMPING,
+    AX_ETA,
+    AX_FORCE,
+    AX_POWER,
+    AX_STROKE,
+    DEFAULT_CONTROL_DT,
+    ENV_DT,
+    ETA_REF,
+    N_AUX,
+    STATUS_BAD_ACTION,
+    STATUS_STROKE,
+    check_nonnegative,
+    damping_to_action,
+    draw_reset,
+    initial_action,
+    kernel_config,
+    make_config,
+    observation_bounds,
+    observation_layout,
+    passive_controls,
+)
+from ._kernels import N_STATS
+from .integrate import Simulator
+from .params import SystemParams
+from .render import BeamRenderer, HumanViewer
+
+RENDER_MODES = ("human", "rgb_array")
+
+
+class BeamTMDEnv(gym.Env):
+    r"""Suppress the vortex-induced vibration of a beam with a tuned mass damper.
+
+    ## Description
+
+    A simply supported viscoelastic Euler-Bernoulli beam in a cross flow of
+    dimensionless speed ``u`` is driven by a van der Pol wake oscillator
+    (Facchinetti et al. 2004, acceleration coupling); near lock-in
+    (shedding frequency ``Omega_0s u`` close to the first natural frequency
+    ``omega_1 = pi**2 / sqrt(1 + m_a)``) it vibrates at a few per cent of
+    its span. A tuned mass damper (TMD) at ``xi_tmd`` is controlled:
+    ``control="semi-active"`` sets its damping ``c`` (a variable damper, as an
+    MR damper: it can only dissipate); ``control="active"`` adds an actuator
+    force ``F`` between beam and mass with the damping fixed at ``params.c``.
+    The model (Galerkin sine modes, von Karman axial force, Kelvin-Voigt
+    damping, wake at collocation points) is ``vivenv.model``; one step
+    advances it by ``control_dt`` with the controls held, in one call into
+    compiled code. Everything is dimensionless (lengths in spans, time in
+    ``T = l**2 sqrt(rho A / E I)``).
+
+    ## Action Space
+
+    ``Box(-1, 1, (1,), float32)``; values outside are clipped.
+
+    | Num | Action | Min | Max | semi-active                         | active        |
+    |-----|--------|-----|-----|-------------------------------------|---------------|
+    | 0   | a      | -1  | 1   | ``c = c_min + (a+1)/2 (c_max-c_min)`` | ``F = a F_max`` |
+
+    ``F`` acts +F on the absorber mass and -F on the beam. With
+    ``absorber="none"`` the action is accepted and has no effect.
+
+    ## Observation Space
+
+    ``Box(float32)``; each entry is a physical quantity divided by a fixed
+    scale (``obs * env.obs_scale`` gives it back; names in ``env.obs_names``;
+    ``omega_1 = params.omega_1``). The physical channels are unbounded
+    (``+-inf``: no amplitude bound can be guaranteed, e.g. under active
+    forcing); ``action`` lies in [-1, 1] and ``u`` in [0, inf).
+
+    | Num  | Name        | Quantity                              | Scale                  |
+    |------|-------------|---------------------------------------|------------------------|
+    | 0    | eta         | midspan displacement ``eta(1/2)``     | ``eta_ref``            |
+    | 1    | eta_dot     | midspan velocity                      | ``eta_ref omega_1``    |
+    | 2    | eta_ddot    | midspan acceleration (a)              | ``eta_ref omega_1**2`` |
+    | 3    | stroke      | ``zeta - eta(xi_tmd)`` (b)            | ``eta_ref``            |
+    | 4    | stroke_rate | its rate (b)                          | ``eta_ref omega_1``    |
+    | 5    | action      | last applied, clipped action (c)      | 1                      |
+    | 6 .. | y_n         | modal displacements, n = 1..N (d)     | ``eta_ref``            |
+    |      | y_dot_n     | modal velocities (d)                  | ``eta_ref omega_1``    |
+    |      | zeta        | absorber displacement (d)             | ``eta_ref``            |
+    |      | zeta_dot    | absorber velocity (d)                 | ``eta_ref omega_1``    |
+    |      | q_j         | wake variables, j = 1..Nw (d)         | 2 (free limit cycle)   |
+    |      | q_dot_j     | their rates (d)                       | ``2 omega_1``          |
+    | last | u           | flow speed (e)                        | 1                      |
+
+    (a) the exact ``f(x)`` at the interval end, with the damper force of the
+    held control (an accelerometer reading). (b) 0 without absorber. (c) at
+    reset: the passive ``params.c`` as an action (semi-active) or 0 (active).
+    (d) ``observation="full"`` only (6 + 2N + 2 + 2Nw entries: 60 by
+    default). (e) ``include_flow_speed=True`` only.
+
+    ## Rewards
+
+    ``r = -mean_interval[(eta(1/2) / eta_ref)**2] - effort_weight (F / F_max)**2``,
+    the mean over the integration steps of the control interval; the effort
+    term only with ``control="active"`` and an absorber. ``eta_ref`` defaults
+    to 0.0234, the rms midspan displacement of the locked-in bare beam (see
+    ``vivenv._core.ETA_REF``), so the uncontrolled bare beam at the peak of
+    lock-in scores about -1 per step. A terminating step also pays
+    ``failure_penalty`` (default 0: with a negative per-step reward an agent
+    may otherwise learn to end episodes early).
+
+    ## Starting State
+
+    Beam and absorber at rest; every wake variable at ``q = A cos(phi)``,
+    ``q' = -A Omega_0s u sin(phi)`` with ``A ~ U(0.05, 0.15)``,
+    ``phi ~ U(0, 2 pi)`` drawn from ``self.np_random``; then ``warmup`` time
+    units are simulated with the passive damping ``params.c`` and no force.
+    ``reset(options=...)`` accepts ``flow_speed`` (set u), ``flow_speed_range``
+    ``(low, high)`` or ``flow_speed_values`` (draw u from ``np_random`` before
+    the state; used by ``vivenv.wrappers.RandomFlowSpeed``) and ``state`` (an
+    explicit initial state vector). A flow speed set by ``set_flow_speed`` or
+    a reset option persists until changed.
+
+    ## Episode End
+
+    Termination only on real failure, with ``info["termination_reason"]``:
+    ``"stroke_limit"`` (``|stroke|`` exceeded ``stroke_limit`` during the
+    interval) or ``"diverged"`` (the integration became non-finite; the state
+    is rolled back to the start of the interval). Truncation after
+    ``max_episode_steps=1000`` steps (25 time units) by gymnasium's TimeLimit.
+    ``info`` holds ``eta_mid``, ``damping`` (c applied), ``force`` (F
+    applied), ``power`` (mean power dissipated by the damper over the
+    interval), ``actuator_power``, ``stroke``, ``flow_speed`` and ``time``
+    (since the first observation).
+
+    ## Arguments
+
+    All keyword-only: ``params`` (``SystemParams``, preset name or None),
+    ``control`` ("semi-active" | "active"), ``absorber`` ("tmd" | "none",
+    overrides ``params.absorber``), ``flow_speed`` (1.0), ``control_dt``
+    (0.025; a whole number of integration steps), ``observation`` ("sensors" |
+    "full"), ``include_flow_speed`` (False), ``c_min`` (0.05), ``c_max``
+    (5.0), ``F_max`` (0.5), ``stroke_limit`` (None), ``eta_ref`` (0.0234),
+    ``effort_weight`` (0.1), ``dt`` (integration step, ``ENV_DT`` = 0.0125:
+    two ETDRK4 steps per control interval, within 7e-4 of a fine reference
+    with a switching damper, see ``vivenv._core.ENV_DT``; ``control_dt`` must
+    be a whole number of it, else ValueError; None picks the largest step not
+    above ``ENV_DT`` that divides ``control_dt``),
+    ``warmup`` (0.0), ``failure_penalty`` (0.0), ``render_mode`` (None |
+    "rgb_array": a 240 x 480 x 3 uint8 frame of the deflected beam, drawn
+    ``exaggeration`` times its true displacement (factor printed in the
+    frame, 3 by default), the absorber, ``u``, ``c`` or ``F`` and ``t`` |
+    "human": the same frame in a matplotlib window).
+
+    In fresh processes (e.g. SB3's ``SubprocVecEnv`` workers) use the id
+    ``"vivenv:vivenv/BeamTMD-v0"``: gymnasium then imports vivenv, which
+    registers the environment.
+
+    >>> import gymnasium as gym
+    >>> import vivenv
+    >>> env = gym.make("vivenv/BeamTMD-v0", flow_speed=1.2, control="semi-active")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    >>> obs.shape, env.unwrapped.obs_names[0]
+    ((6,), 'eta')
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": round(1 / DEFAULT_CONTROL_DT)}
+
+    def __init__(
+        self,
+        *,
+        params: SystemParams | str | None = None,
+        control: str = "semi-active",
+        absorber: str = "tmd",
+        flow_speed: float = 1.0,
+        control_dt: float = DEFAULT_CONTROL_DT,
+        observation: str = "sensors",
+        include_flow_speed: bool = False,
+        c_min: float = 0.05,
+        c_max: float = 5.0,
+        F_max: float = 0.5,
+        stroke_limit: float | None = None,
+        eta_ref: float = ETA_REF,
+        effort_weight: float = 0.1,
+        dt: float | None = ENV_DT,
+        warmup: float = 0.0,
+        failure_penalty: float = 0.0,
+        render_mode: str | None = None,
+    ) -> None:
+        cfg = make_config(
+            params=params, control=control, absorber=absorber, flow_speed=flow_speed,
+            control_dt=control_dt, observation=observation, include_flow_speed=include_flow_speed,
+            c_min=c_min, c_max=c_max, F_max=F_max, stroke_limit=stroke_limit, eta_ref=eta_ref,
+            effort_weight=effort_weight, dt=dt, warmup=warmup, failure_penalty=failure_penalty,
+        )  # fmt: skip
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}"
+            )
+        self.config = cfg
+        self.params = cfg.params
+        self.sim = Simulator(cfg.params, dt=cfg.dt)
+        self.control_dt = cfg.control_dt
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / cfg.control_dt}
+        names, scale = observation_layout(cfg, self.sim.asm)
+        self.obs_names: tuple[str, ...] = names
+        self.obs_scale: np.ndarray = scale
+        low, high = observation_bounds(names)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        self._allocate()
+        self._set_u(cfg.flow_speed)
+        self._steps = 0
+        self._renderer: BeamRenderer | None = None
+        self._viewer: HumanViewer | None = None
+
+    def _allocate(self) -> None:
+        """Buffers of the compiled step (one row), reused by every step."""
+        a = self.sim.asm
+        self._X = np.zeros((1, a.n_state))
+        self._act = np.zeros(1)
+        self._U = np.zeros(1)
+        self._kc = kernel_config(self.config)
+        self._ws = _batch.workspace(1, a.n_state, a.n_modes, a.D1.shape[0])
+        self._status = np.zeros(1, dtype=np.int64)
+        self._obs = np.zeros((1, len(self.obs_names)), dtype=np.float32)
+        self._rew = np.zeros(1)
+        self._aux = np.zeros((1, N_AUX))
+        self._inv_scale = 1.0 / self.obs_scale
+        self._model = (a.modal, a.P, a.L, a.D1, a.wq, a.scalars)
+        # The argument tuple of _batch.step_rows, built once: a step only
+        # unpacks it (the arrays are updated in place).
+        self._args = (
+            self._X, np.zeros_like(self._X), self._act, self._U, self._kc, *self._model,
+            self._ws, np.zeros((1, N_STATS)), self._status, self._obs, self._rew, self._aux,
+            self._inv_scale, np.zeros((1, 1)),
+        )  # fmt: skip
+
+    # ------------------------------------------------------------- conversions
+    def action_to_damping(self, a: float) -> float:
+        """Semi-active damping ``c`` of action ``a`` (clipped to [-1, 1])."""
+        return _core.action_to_damping(self.config, a)
+
+    def damping_to_action(self, c: float) -> float:
+        """Action giving damping ``c`` (clipped to [-1, 1])."""
+        return damping_to_action(self.config, c)
+
+    def action_to_force(self, a: float) -> float:
+        """Active force ``F = a F_max`` of action ``a`` (clipped to [-1, 1])."""
+        return min(max(float(a), -1.0), 1.0) * self.config.F_max
+
+    def force_to_action(self, F: float) -> float:
+        """Action giving force ``F`` (clipped to [-1, 1])."""
+        return min(max(float(F) / self.config.F_max, -1.0), 1.0)
+
+    # ------------------------------------------------------------- flow speed
+    @property
+    def flow_speed(self) -> float:
+        """Current dimensionless flow speed ``u``."""
+        return self._u
+
+    def set_flow_speed(self, u: float) -> None:
+        """Set ``u`` (>= 0) from the next step on; it persists across resets."""
+        self._set_u(check_nonnegative("flow_speed", u))
+
+    def _set_u(self, u: float) -> None:
+        self._u = float(u)
+        self._U[0] = self._u
+
+    # ------------------------------------------------------------- state
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the model state, shape ``(n_state,)`` (layout in ``vivenv.model``)."""
+        return self._X[0].copy()
+
+    @property
+    def time(self) -> float:
+        """Time since the first observation of the episode."""
+        return self._steps * self.control_dt
+
+    @property
+    def last_action(self) -> float:
+        """The last applied (clipped) action, as in the ``action`` observation."""
+        return float(self._aux[0, AX_ACTION])
+
+    def _info(self, aux: list[float]) -> dict[str, Any]:
+        return {
+            "eta_mid": aux[AX_ETA],
+            "damping": aux[AX_DAMPING],
+            "force": aux[AX_FORCE],
+            "power": aux[AX_POWER],
+            "actuator_power": aux[AX_ACT_POWER],
+            "stroke": aux[AX_STROKE],
+            "flow_speed": self._u,
+            "time": self._steps * self.control_dt,
+        }
+
+    # ------------------------------------------------------------- gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        cfg = self.config
+        u, x0 = draw_reset(self.np_random, cfg, self.sim.asm, self._u, options)
+        self._set_u(u)
+        self._X[0] = x0
+        c, F = passive_controls(cfg)
+        if cfg.warmup > 0.0:
+            self.sim.advance(self._X[0], round(cfg.warmup / cfg.dt), u, c=cfg.params.c, Fa=F)
+        self._act[0] = initial_action(cfg)
+        self._steps = 0
+        _batch.measure_row(
+            0, self._X, self._act[0], c, F, u, self._kc, *self._model, self._ws, self._aux,
+            self._obs, self._inv_scale,
+        )  # fmt: skip
+        aux = self._aux[0].tolist()
+        aux[AX_POWER] = aux[AX_ACT_POWER] = 0.0
+        if self.render_mode == "human":
+            self.render()
+        return self._obs[0].copy(), self._info(aux)
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        try:
+            self._act[:] = action
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"action must be one number of shape (1,), got {action!r}") from err
+        _batch.step_rows(*self._args)
+        status = int(self._status[0])
+        if status == STATUS_BAD_ACTION:
+            self._act[0] = self._aux[0, AX_ACTION]  # the state was not touched
+            raise ValueError(f"action must be finite, got {action!r}")
+        self._steps += 1
+        info = self._info(self._aux[0].tolist())
+        terminated = False
+        if status:
+            terminated = True
+            info["termination_reason"] = "stroke_limit" if status == STATUS_STROKE else "diverged"
+        if self.render_mode == "human":
+            self.render()
+        return self._obs[0].copy(), float(self._rew[0]), terminated, False, info
+
+    def render(self) -> np.ndarray | None:
+        """An ``(240, 480, 3)`` uint8 frame (``"rgb_array"``) or a window (``"human"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            self._renderer = BeamRenderer(self.sim.asm, self.config.eta_ref)
+        aux = self._aux[0]
+        frame = self._renderer.frame(
+            self._X[0], self._u, aux[AX_DAMPING], aux[AX_FORCE], self.time, self.config.control
+        )
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._viewer is None:
+            self._viewer = HumanViewer(self.metadata["render_fps"])
+        self._viewer.show(frame)
+        return None
+
+    def close(self) -> None:
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_viewer"] = None  # a matplotlib window does not pickle
+        return state

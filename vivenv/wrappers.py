@@ -1,0 +1,266 @@
+"""Wrappers for ``BeamTMDEnv``: flow-speed randomisation and schedules, sensor noise, actuator lag.
+
+They reach the base environment only through Gymnasium 1.x means
+(``env.unwrapped``, ``get_wrapper_attr``), validate their arguments in
+``__init__`` (ValueError quoting the value) and draw random numbers from
+seeded generators, so ``reset(seed=...)`` makes a wrapped episode
+reproducible. They compose with gymnasium's own wrappers
+(``FrameStackObservation``, ``NormalizeObservation`` ...).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ._core import check_flow_range, check_flow_values, check_nonnegative
+
+SCHEDULE_MODES = ("ramp", "steps")
+#: Entries of the observation that SensorNoise leaves exact by default.
+NOISELESS = ("action", "u")
+# Tag of the SensorNoise generator's seed sequence, keeping its stream
+# independent of the environment's own (seeded with the same integer).
+_NOISE_STREAM = 0x5E5
+
+
+def _check_env(env: Any) -> None:
+    if not isinstance(env, gym.Env):
+        raise TypeError(f"env must be a gymnasium.Env, got {env!r}")
+
+
+class RandomFlowSpeed(gym.Wrapper):
+    """Draw the flow speed ``u`` afresh at every reset.
+
+    ``u ~ U(low, high)`` or uniformly from ``values``, drawn from the base
+    environment's ``np_random`` right after it is (re)seeded, so
+    ``reset(seed=s)`` reproduces the draw. ``reset(options={"flow_speed": u})``
+    still fixes ``u`` (for evaluation).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A (wrapped) ``BeamTMDEnv``.
+    low, high : float, optional
+        The range, ``0 <= low <= high``.
+    values : sequence of float, optional
+        Alternatively, the speeds to choose from.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        low: float | None = None,
+        high: float | None = None,
+        values: Sequence[float] | None = None,
+    ) -> None:
+        _check_env(env)
+        if values is not None:
+            if low is not None or high is not None:
+                raise ValueError(
+                    f"give either low/high or values, got low={low!r}, high={high!r} and values"
+                )
+            self.values: tuple[float, ...] | None = check_flow_values(values)
+            self.low = self.high = None
+        else:
+            if low is None or high is None:
+                raise ValueError(
+                    f"need both low and high (or values), got low={low!r}, high={high!r}"
+                )
+            self.low, self.high = check_flow_range((low, high))
+            self.values = None
+        super().__init__(env)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        opts = dict(options or {})
+        if opts.get("flow_speed") is None:
+            # The base env draws u from its np_random after seeding, before its state.
+            if self.values is not None:
+                opts["flow_speed_values"] = self.values
+            else:
+                opts["flow_speed_range"] = (self.low, self.high)
+        return self.env.reset(seed=seed, options=opts)
+
+
+class FlowSchedule(gym.Wrapper):
+    """Sweep the flow speed within an episode, to watch lock-in and hysteresis.
+
+    The episode starts (and warms up) at ``start``; step ``k`` (0-based) is
+    taken at ``u_k``, which reaches ``stop`` after ``n`` steps and stays there:
+
+    - ``mode="ramp"``: ``u_k = start + (stop - start) min(k / n, 1)``;
+    - ``mode="steps"``: ``levels`` equal plateaus from ``start`` to ``stop``,
+      ``u_k = start + (stop - start) i / (levels - 1)`` with
+      ``i = min(floor(levels k / n), levels - 1)``.
+
+    ``start > stop`` sweeps down. ``n`` is ``steps``, or ``duration /
+    control_dt`` rounded, or (neither given) the TimeLimit's
+    ``max_episode_steps``.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+    start, stop : float
+        Flow speeds (>= 0).
+    duration : float, optional
+        Length of the sweep in (dimensionless) time.
+    steps : int, optional
+        Length of the sweep in env steps.
+    mode : {"ramp", "steps"}
+    levels : int
+        Number of plateaus in ``mode="steps"`` (>= 2).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        start: float,
+        stop: float,
+        duration: float | None = None,
+        steps: int | None = None,
+        mode: str = "ramp",
+        levels: int = 5,
+    ) -> None:
+        _check_env(env)
+        self.start = check_nonnegative("start", start)
+        self.stop = check_nonnegative("stop", stop)
+        if mode not in SCHEDULE_MODES:
+            raise ValueError(f"mode must be one of {SCHEDULE_MODES}, got {mode!r}")
+        if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 2:
+            raise ValueError(f"levels must be an int >= 2, got {levels!r}")
+        self.mode = mode
+        self.levels = int(levels)
+        super().__init__(env)
+        self.n_steps = self._schedule_length(duration, steps)
+        self._k = 0
+
+    def _schedule_length(self, duration: float | None, steps: int | None) -> int:
+        if duration is not None and steps is not None:
+            raise ValueError(f"give duration or steps, not both (got {duration!r} and {steps!r})")
+        if steps is not None:
+            if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+                raise ValueError(f"steps must be an int >= 1, got {steps!r}")
+            return int(steps)
+        if duration is not None:
+            duration = check_nonnegative("duration", duration)
+            n = round(duration / self.env.get_wrapper_attr("control_dt"))
+            if n < 1:
+                raise ValueError(f"duration must span a control interval, got {duration!r}")
+            return n
+        spec = self.env.spec
+        if spec is None or spec.max_episode_steps is None:
+            raise ValueError("give duration or steps: the env has no max_episode_steps")
+        return int(spec.max_episode_steps)
+
+    def speed_at(self, k: int) -> float:
+        """The flow speed of step ``k`` (0-based) of an episode."""
+        f = min(k / self.n_steps, 1.0)
+        if self.mode == "steps":
+            f = min(math.floor(self.levels * f), self.levels - 1) / (self.levels - 1)
+        return self.start + (self.stop - self.start) * f
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        self._k = 0
+        opts = {**(options or {}), "flow_speed": self.start}
+        return self.env.reset(seed=seed, options=opts)
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        self.env.unwrapped.set_flow_speed(self.speed_at(self._k))
+        self._k += 1
+        return self.env.step(action)
+
+
+class SensorNoise(gym.ObservationWrapper):
+    """Add Gaussian noise to the measured observation entries.
+
+    ``obs + std * N(0, 1)`` on every entry except those named in
+    ``NOISELESS`` (``action`` and ``u``, which the controller knows). The
+    observation is dimensionless (``eta`` in units of ``eta_ref``, ...), so
+    ``std=0.05`` is 5 % of the reference amplitude. The noise generator is
+    seeded at ``reset(seed=s)`` from ``s`` (an independent stream: the
+    physics is the same with and without noise) and is otherwise fresh.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+    std : float or array_like
+        Standard deviation, one value or one per observation entry (>= 0).
+    """
+
+    def __init__(self, env: gym.Env, std: float | Sequence[float]) -> None:
+        _check_env(env)
+        super().__init__(env)
+        shape = self.observation_space.shape
+        try:
+            arr = np.broadcast_to(np.asarray(std, dtype=np.float64), shape).copy()
+        except (TypeError, ValueError):
+            raise ValueError(f"std must be a number or {shape} numbers, got {std!r}") from None
+        if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+            raise ValueError(f"std must be finite and >= 0, got {std!r}")
+        names = self.env.get_wrapper_attr("obs_names")
+        if shape != (len(names),):
+            raise ValueError(
+                f"SensorNoise needs the flat BeamTMDEnv observation ({len(names)},), got shape "
+                f"{shape} (apply it before frame stacking)"
+            )
+        arr[[i for i, n in enumerate(names) if n in NOISELESS]] = 0.0
+        self.std = arr.astype(np.float32)
+        self._rng = np.random.default_rng()
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        if seed is not None:
+            seq = np.random.SeedSequence(seed, spawn_key=(_NOISE_STREAM,))
+            self._rng = np.random.default_rng(seq)
+        return super().reset(seed=seed, options=options)
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        noise = self._rng.standard_normal(observation.shape, dtype=np.float32)
+        return observation + self.std * noise
+
+
+class ActuatorLag(gym.ActionWrapper):
+    """First-order lag between the commanded and the applied action.
+
+    A real variable damper (or actuator) responds in finite time. With the
+    command held over each control interval, the applied action follows
+    ``tau a' = a_cmd - a`` sampled at the interval ends:
+    ``a_k = a_{k-1} + (1 - exp(-control_dt / tau)) (a_cmd,k - a_{k-1})``,
+    and is held during interval k. ``tau = 0`` is no lag. At reset the lag
+    starts from the base env's initial applied action (its ``last_action``);
+    the ``action`` observation shows the applied (lagged) action.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+    tau : float
+        Time constant (dimensionless time, >= 0).
+    """
+
+    def __init__(self, env: gym.Env, tau: float) -> None:
+        _check_env(env)
+        self.tau = check_nonnegative("tau", tau)
+        super().__init__(env)
+        dt = self.env.get_wrapper_attr("control_dt")
+        self.alpha = 1.0 if self.tau == 0.0 else -math.expm1(-dt / self.tau)
+        self._applied = 0.0
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        result = self.env.reset(seed=seed, options=options)
+        self._applied = float(self.env.get_wrapper_attr("last_action"))
+        return result
+
+    def action(self, action: Any) -> np.ndarray:
+        cmd = min(max(float(np.asarray(action, dtype=np.float64).reshape(-1)[0]), -1.0), 1.0)
+        self._applied += self.alpha * (cmd - self._applied)
+        return np.array([self._applied], dtype=np.float32)
