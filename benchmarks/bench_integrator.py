@@ -86,8 +86,9 @@ def bench(n_modes: int, duration: float, u: float = 1.0) -> None:
     t_c0 = time.perf_counter()
     sim.advance(x0.copy(), 10, u)
     plain_rk4(sim, x0, 10 * 1e-5, 1e-5, u)
+    compile_s = time.perf_counter() - t_c0
     print(f"\nn_modes = {n_modes}, u = {u}, {duration:g} time units "
-          f"(compile/first call {time.perf_counter() - t_c0:.2f} s, cached on disk afterwards)")  # fmt: skip
+          f"(compile/first call {compile_s:.2f} s, cached on disk afterwards)")
     t_eval = np.array([duration])
     ref = reference_solve(p, duration, u, x0, t_eval, rtol=1e-11, atol=1e-13,
                           method="DOP853" if n_modes <= 10 else "Radau")  # fmt: skip

@@ -18,7 +18,8 @@ def run_json(capsys, *argv):
 
 
 def test_modes_json_matches_library(capsys):
-    out = run_json(capsys, "modes", "--count", "4", "--set", "k=1000", "--set", "beta=0.2", "--json")
+    out = run_json(capsys, "modes", "--count", "4", "--set", "k=1000", "--set", "beta=0.2",
+                   "--json")
     p = SystemParams(k=1000.0, beta=0.2)
     np.testing.assert_allclose(out["omega"], natural_frequencies(p, 4))
     exact = run_json(capsys, "modes", "--exact", "--count", "3", "--set", "m_a=0", "--json")

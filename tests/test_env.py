@@ -16,7 +16,6 @@ matplotlib.use("Agg")  # the "human" render mode must not need a display
 import gymnasium as gym  # noqa: E402
 from gymnasium.utils.env_checker import check_env as gym_check_env  # noqa: E402
 
-import vivenv  # noqa: E402
 from vivenv import _batch  # noqa: E402
 from vivenv._core import ENV_DT, ETA_REF  # noqa: E402
 from vivenv.env import BeamTMDEnv  # noqa: E402

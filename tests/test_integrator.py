@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from vivenv import DEFAULT_DT, SimulationDiverged, Simulator, SystemParams, reference_solve
+from vivenv import SimulationDiverged, Simulator, SystemParams, reference_solve
 from vivenv import _kernels as K
 from vivenv.model import assemble, mechanical_energy, wake_rate
 

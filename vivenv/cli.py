@@ -91,8 +91,9 @@ def cmd_modes(args: argparse.Namespace) -> None:
     else:
         omega = natural_frequencies(p, args.count)
     kind = "exact" if args.exact else f"Galerkin, n_modes={p.n_modes}"
-    _emit({"omega": [float(w) for w in omega]}, args.json,
-          [f"natural frequencies ({kind}):"] + [f"  {i + 1:2d}  {w:12.6f}" for i, w in enumerate(omega)])  # fmt: skip
+    lines = [f"natural frequencies ({kind}):"]
+    lines += [f"  {i + 1:2d}  {w:12.6f}" for i, w in enumerate(omega)]
+    _emit({"omega": [float(w) for w in omega]}, args.json, lines)
 
 
 def cmd_simulate(args: argparse.Namespace) -> None:
