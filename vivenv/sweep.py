@@ -1,0 +1,259 @@
+"""Parameter sweeps: parallel independent points and state-carrying continuation.
+
+Three building blocks, used by ``experiments/``:
+
+- ``parallel_map`` runs independent tasks on a process pool (or in-process
+  for one worker, which is what quick runs and tests use);
+- ``steady_batch`` advances many flow speeds of one system in a single call
+  of the compiled ``advance_batch`` kernel and returns their steady peak and
+  RMS midspan amplitudes;
+- ``continuation`` walks a list of flow speeds carrying the full state from
+  one point to the next, so that coexisting branches (jumps, hysteresis)
+  show when the list is swept up and then down.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import numpy as np
+
+from . import _kernels as K
+from .integrate import DEFAULT_DT, SimulationDiverged, Simulator, dominant_frequency
+from .model import midspan_displacement
+from .params import SystemParams
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+#: Environment variable that caps the number of worker processes.
+WORKERS_ENV = "VIVENV_WORKERS"
+
+
+def default_workers() -> int:
+    """Worker count: ``$VIVENV_WORKERS`` if set, else ``min(2, cpu_count)``.
+
+    Two by default because the project's machines are small and shared.
+    """
+    env = os.environ.get(WORKERS_ENV)
+    if env:
+        try:
+            value = int(env)
+        except ValueError:
+            raise ValueError(f"{WORKERS_ENV} must be an integer, got {env!r}") from None
+        if value < 1:
+            raise ValueError(f"{WORKERS_ENV} must be >= 1, got {value}")
+        return value
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def parallel_map(func: Callable[[T], R], tasks: Iterable[T], workers: int | None = None) -> list[R]:
+    """``[func(t) for t in tasks]``, on a process pool when ``workers > 1``.
+
+    ``func`` and the tasks must be picklable (module-level functions, plain
+    data). Results keep the order of ``tasks``.
+    """
+    tasks = list(tasks)
+    workers = default_workers() if workers is None else workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    if workers == 1 or len(tasks) <= 1:
+        return [func(t) for t in tasks]
+    with ProcessPoolExecutor(max_workers=min(workers, len(tasks))) as pool:
+        return list(pool.map(func, tasks))
+
+
+def _n_steps(duration: float, dt: float, name: str) -> int:
+    if not math.isfinite(duration) or duration <= 0:
+        raise ValueError(f"{name} must be finite and > 0, got {duration!r}")
+    return max(1, int(round(duration / dt)))
+
+
+@dataclass(frozen=True)
+class SteadyResult:
+    """Steady midspan amplitudes at a set of flow speeds.
+
+    Attributes
+    ----------
+    speeds : ndarray, shape (n,)
+        Flow speeds ``u``.
+    peak : ndarray, shape (n,)
+        ``max |eta(1/2)|`` over the measuring window (NaN if diverged).
+    rms : ndarray, shape (n,)
+        RMS of ``eta(1/2)`` over the window (NaN if diverged).
+    states : ndarray, shape (n, n_state)
+        Final states.
+    """
+
+    speeds: np.ndarray
+    peak: np.ndarray
+    rms: np.ndarray
+    states: np.ndarray
+
+
+def steady_batch(
+    params: SystemParams,
+    speeds: Sequence[float],
+    *,
+    duration: float,
+    measure: float,
+    x0: np.ndarray | None = None,
+    c: float | Sequence[float] | None = None,
+    dt: float = DEFAULT_DT,
+) -> SteadyResult:
+    """Steady amplitudes of independent runs, one per speed, in one kernel call.
+
+    Every row starts from ``x0`` (default ``Simulator.initial_state()``),
+    runs ``duration - measure`` to settle and is measured over the last
+    ``measure`` time units. ``c`` may give one absorber damping per row.
+    """
+    speeds = np.asarray(speeds, dtype=float)
+    if speeds.ndim != 1 or not np.all(np.isfinite(speeds)) or np.any(speeds < 0):
+        raise ValueError(f"speeds must be a 1-D array of finite values >= 0, got {speeds!r}")
+    if not 0 < measure <= duration:
+        raise ValueError(f"measure must lie in (0, duration={duration}], got {measure!r}")
+    sim = Simulator(params, dt)
+    n = len(speeds)
+    X = np.tile(sim.initial_state() if x0 is None else np.asarray(x0, float), (n, 1))
+    c_rows = np.broadcast_to(np.asarray(params.c if c is None else c, float), (n,)).copy()
+    a = sim.asm
+    ws = K.workspace(a.n_state, a.n_modes, a.D1.shape[0])
+    stats = np.zeros((n, K.N_STATS))
+    status = np.zeros(n, dtype=np.int64)
+    dead = np.zeros(n, dtype=bool)
+    n_meas = _n_steps(measure, dt, "measure")
+    n_settle = _n_steps(duration, dt, "duration") - n_meas
+    for steps in (n_settle, n_meas):
+        if steps <= 0:
+            continue
+        K.advance_batch(
+            X, steps, dt, a.modal, a.P, a.L, a.D1, a.wq, a.scalars,
+            speeds, c_rows, np.zeros(n), ws, stats, status,
+        )  # fmt: skip
+        dead |= status != 0
+    peak = np.where(dead, np.nan, stats[:, K.ST_MAX_ETA])
+    rms = np.where(dead, np.nan, np.sqrt(stats[:, K.ST_MEAN_ETA2]))
+    return SteadyResult(speeds, peak, rms, X)
+
+
+@dataclass(frozen=True)
+class ContinuationResult:
+    """One sweep of ``continuation``.
+
+    Attributes
+    ----------
+    speeds : ndarray, shape (n,)
+        Flow speeds in the order visited.
+    peak, rms : ndarray, shape (n,)
+        ``max |eta(1/2)|`` and RMS over each point's measuring window.
+    frequency : ndarray, shape (n,)
+        Dominant angular frequency of ``eta(1/2)`` over the window.
+    states : ndarray, shape (n, n_state)
+        State at the end of each point (the start of the next).
+    """
+
+    speeds: np.ndarray
+    peak: np.ndarray
+    rms: np.ndarray
+    frequency: np.ndarray
+    states: np.ndarray
+
+
+def continuation(
+    params: SystemParams,
+    speeds: Sequence[float],
+    *,
+    settle: float,
+    measure: float,
+    x0: np.ndarray | None = None,
+    dt: float = DEFAULT_DT,
+    sample_every: int = 10,
+) -> ContinuationResult:
+    """Visit ``speeds`` in order, carrying the state from each point to the next.
+
+    At each speed the system runs ``settle`` time units unmeasured, then
+    ``measure`` units that are recorded. A diverged point gives NaN and the
+    sweep restarts from ``x0`` at the next speed.
+    """
+    sim = Simulator(params, dt)
+    start = sim.initial_state() if x0 is None else np.array(x0, dtype=float)
+    x = start.copy()
+    n_settle = int(round(settle / dt))
+    n_rec = _n_steps(measure, dt, "measure") // sample_every
+    rec = np.empty((n_rec, sim.n_state))
+    t = np.arange(n_rec) * sample_every * dt
+    out = {name: np.full(len(speeds), np.nan) for name in ("peak", "rms", "frequency")}
+    states = np.empty((len(speeds), sim.n_state))
+    for i, u in enumerate(speeds):
+        try:
+            if n_settle > 0:
+                sim.advance(x, n_settle, float(u))
+            sim.advance(x, n_rec * sample_every, float(u), record=rec, record_every=sample_every)
+        except SimulationDiverged:
+            x = start.copy()
+            states[i] = np.nan
+            continue
+        eta = midspan_displacement(sim.asm, rec)
+        out["peak"][i] = np.max(np.abs(eta))
+        out["rms"][i] = np.sqrt(np.mean(eta**2))
+        out["frequency"][i] = dominant_frequency(t, eta)
+        states[i] = x
+    return ContinuationResult(np.asarray(speeds, float), states=states, **out)
+
+
+def up_down(values: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """The sweep ``values`` ascending and the same values descending."""
+    up = np.sort(np.asarray(values, dtype=float))
+    return up, up[::-1].copy()
+
+
+def _continuation_task(args: tuple[SystemParams, np.ndarray, dict[str, Any]]):
+    params, speeds, kw = args
+    return continuation(params, speeds, **kw)
+
+
+def continuation_many(
+    jobs: Sequence[tuple[SystemParams, Sequence[float]]],
+    *,
+    settle: float,
+    measure: float,
+    workers: int | None = None,
+    dt: float = DEFAULT_DT,
+) -> list[ContinuationResult]:
+    """Several independent ``continuation`` sweeps (e.g. up and down, per beta) in parallel."""
+    kw = dict(settle=settle, measure=measure, dt=dt)
+    tasks = [(p, np.asarray(s, float), kw) for p, s in jobs]
+    return parallel_map(_continuation_task, tasks, workers)
+
+
+def _steady_task(args: tuple[SystemParams, np.ndarray, dict[str, Any]]) -> SteadyResult:
+    params, speeds, kw = args
+    return steady_batch(params, speeds, **kw)
+
+
+def steady_many(
+    params: SystemParams,
+    speeds: Sequence[float],
+    *,
+    duration: float,
+    measure: float,
+    workers: int | None = None,
+    dt: float = DEFAULT_DT,
+) -> SteadyResult:
+    """``steady_batch`` with the speeds split into one batch per worker process."""
+    speeds = np.asarray(speeds, dtype=float)
+    workers = default_workers() if workers is None else workers
+    chunks = [c for c in np.array_split(speeds, max(1, min(workers, len(speeds)))) if len(c)]
+    kw = dict(duration=duration, measure=measure, dt=dt)
+    parts = parallel_map(_steady_task, [(params, c, kw) for c in chunks], workers)
+    return SteadyResult(
+        speeds,
+        np.concatenate([p.peak for p in parts]),
+        np.concatenate([p.rms for p in parts]),
+        np.concatenate([p.states for p in parts]),
+    )
