@@ -1,0 +1,216 @@
+"""Compare absorbers over a flow-speed grid across lock-in.
+
+Run without arguments for the main comparison (every classical controller
+and the committed trained policy on the default grid, results in
+``results/main/``)::
+
+    python -m agents.evaluate
+    python -m agents.evaluate --controllers none best-passive runs/ppo_BeamTMD-v0_s0 \\
+        --speeds 0.5:1.6:12 --episodes 2 --out results/mine
+
+Per controller and speed: peak and RMS midspan amplitude over the steady
+part, maximum absorber stroke, damper energy, and the amplitude reduction
+ratio (the seed's Eq. 28, ``ARR = (A0 - A) / A0 * 100``) against the bare
+beam and against the best constant-c passive TMD. The headline figure is
+``mean_rms``, the RMS amplitude averaged over the grid.
+
+Protocol (defaults): every episode starts from rest with a random wake
+perturbation, runs a passive warm-up of 25 time units with the device's own
+damping ``params.c`` (about 35 first-mode periods: a developed, usually
+locked-in state), then 1000 control steps of 0.025 (25 time units); the
+first 400 steps (10 time units) are the controller's transient and are
+discarded, the last 600 (15 time units, ~21 periods) are the "steady part".
+Two episodes per speed (seeds ``seed + i``). Amplitudes are sampled at the
+control instants (~29 per period).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .policy import PolicyController
+from .registry import CLASSICAL, NEEDS_TUNING, make_controller
+from .rollout import DEFAULT_SPEEDS, EvalSettings, mean_rms, parse_speeds, rollout
+from .tuning import DEFAULT_CACHE, load_or_optimise, tuned_device
+
+POLICY_DIR = Path(__file__).with_name("policies")
+#: The committed trained policy that the main comparison includes.
+DEFAULT_POLICY = POLICY_DIR / "ppo-semi-active"
+#: The references of the ARR columns.
+REF_NONE, REF_BEST = "none", "best-passive"
+CSV_FIELDS = ("controller", "u", "rms", "rms_std", "peak", "stroke", "energy", "power",
+              "arr_rms_vs_none", "arr_peak_vs_none", "arr_rms_vs_best_passive",
+              "arr_peak_vs_best_passive", "failed")  # fmt: skip
+
+
+@dataclass
+class EvaluateArgs:
+    """Command-line arguments of ``agents.evaluate``."""
+
+    controllers: list[str] = field(default_factory=list)
+    """Controller names or run directories (default: all classical + the committed policy)."""
+    speeds: tuple[float, ...] = DEFAULT_SPEEDS
+    """Flow-speed grid."""
+    episodes: int = 2
+    """Episodes per speed."""
+    seed: int = 0
+    """Base seed of the initial wake perturbations."""
+    warmup: float = EvalSettings.warmup
+    """Passive warm-up before control starts (time units)."""
+    n_steps: int = EvalSettings.n_steps
+    """Control steps per episode."""
+    skip: int = EvalSettings.skip
+    """Leading control steps discarded as transient."""
+    out: Path = Path("results/main")
+    """Output folder (JSON, CSV, plot)."""
+    tuning_cache: Path = DEFAULT_CACHE
+    """JSON cache of the numerically tuned baselines."""
+    plot: bool = True
+    """Write the plot."""
+
+
+def arr(a0: float, a: float) -> float:
+    """The seed's amplitude reduction ratio (Eq. 28), in per cent."""
+    return float((a0 - a) / a0 * 100.0) if a0 > 0 else float("nan")
+
+
+def default_controllers() -> list[str]:
+    names = list(CLASSICAL)
+    if (DEFAULT_POLICY / "model.zip").is_file():
+        names.append(str(DEFAULT_POLICY))
+    else:
+        print(f"note: no committed policy at {DEFAULT_POLICY}; comparing classical laws only")
+    return names
+
+
+def summarise(results: dict[str, list[dict[str, Any]]], info: dict[str, Any]) -> dict[str, Any]:
+    """Add the ARR columns and per-controller summaries (the JSON's ``controllers``)."""
+    none, best = results[REF_NONE], results[REF_BEST]
+    out: dict[str, Any] = {}
+    for name, rows in results.items():
+        for row, r0, rb in zip(rows, none, best, strict=True):
+            row["arr_rms_vs_none"] = arr(r0["rms"], row["rms"])
+            row["arr_peak_vs_none"] = arr(r0["peak"], row["peak"])
+            row["arr_rms_vs_best_passive"] = arr(rb["rms"], row["rms"])
+            row["arr_peak_vs_best_passive"] = arr(rb["peak"], row["peak"])
+        m = mean_rms(rows)
+        out[name] = {
+            "mean_rms": m,
+            "mean_peak": float(np.mean([r["peak"] for r in rows])),
+            "arr_vs_none": arr(mean_rms(none), m),
+            "arr_vs_best_passive": arr(mean_rms(best), m),
+            "max_stroke": float(max(r["stroke"] for r in rows)),
+            "mean_energy": float(np.mean([r["energy"] for r in rows])),
+            "failed": int(sum(r["failed"] for r in rows)),
+            "controller": info[name],
+            "rows": rows,
+        }
+    return out
+
+
+def run_all(names: list[str], settings: EvalSettings, cache: Path) -> dict[str, Any]:
+    """Evaluate every controller in ``names`` (plus the two ARR references)."""
+    from rich.progress import Progress
+
+    wanted = list(dict.fromkeys(names))
+    wanted = [r for r in (REF_NONE, REF_BEST) if r not in wanted] + wanted
+    tuned = load_or_optimise(settings, cache=cache) if NEEDS_TUNING & set(wanted) else {}
+    controllers = [make_controller(n, tuned) for n in wanted]
+    device = tuned_device()
+    for c in controllers:
+        params = c.env_kwargs.get("params")
+        if isinstance(c, PolicyController) and params != device:
+            print(f"warning: {c.name} was trained on a different system than the current "
+                  f"default device; the comparison is not like for like")  # fmt: skip
+    results: dict[str, list[dict[str, Any]]] = {}
+    info: dict[str, Any] = {}
+    with Progress() as bar:
+        task = bar.add_task("evaluating", total=len(controllers) * settings.n_steps)
+        for c in controllers:
+            bar.update(task, description=f"{c.name:>36s}")
+            results[c.name] = rollout(c, settings, lambda n: bar.advance(task, n))
+            info[c.name] = c.describe()
+    return {"controllers": summarise(results, info), "tuned": tuned}
+
+
+def write_outputs(report: dict[str, Any], out: Path, plot: bool = True) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(report, indent=1) + "\n")
+    with open(out / "results.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for name, entry in report["controllers"].items():
+            for row in entry["rows"]:
+                w.writerow({"controller": name, **row})
+    if plot:
+        from .plotting import plot_report
+
+        plot_report(report, out / "comparison.png")
+
+
+def print_table(report: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="mean over the flow-speed grid (steady part)")
+    for col in ("controller", "mean RMS", "mean peak", "ARR vs none %", "ARR vs best passive %",
+                "max stroke", "damper energy"):  # fmt: skip
+        if col == "controller":
+            t.add_column(col, no_wrap=True)
+        else:
+            t.add_column(col, justify="right")
+    for name, e in report["controllers"].items():
+        t.add_row(name, f"{e['mean_rms']:.5f}", f"{e['mean_peak']:.5f}", f"{e['arr_vs_none']:.1f}",
+                  f"{e['arr_vs_best_passive']:.1f}", f"{e['max_stroke']:.4f}",
+                  f"{e['mean_energy']:.3g}")  # fmt: skip
+    console = Console()
+    if not console.is_terminal:  # a log file: do not squeeze the table into 80 columns
+        console = Console(width=160)
+    console.print(t)
+
+
+def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
+    d = EvaluateArgs()
+    p = argparse.ArgumentParser(prog="vivenv-evaluate", description=__doc__.split("\n")[0])
+    p.add_argument("--controllers", "-c", nargs="+", default=[],
+                   help=f"names ({', '.join(CLASSICAL)}) or run directories")  # fmt: skip
+    p.add_argument("--speeds", type=parse_speeds, default=d.speeds, help="lo:hi:n or u1,u2,...")
+    p.add_argument("--episodes", type=int, default=d.episodes, help="episodes per speed")
+    p.add_argument("--seed", type=int, default=d.seed, help="copy i is seeded seed + i")
+    p.add_argument("--warmup", type=float, default=d.warmup,
+                   help="passive warm-up before control (time units)")  # fmt: skip
+    p.add_argument("--n-steps", type=int, default=d.n_steps, help="control steps per episode")
+    p.add_argument("--skip", type=int, default=d.skip, help="leading steps discarded")
+    p.add_argument("--out", type=Path, default=d.out, help="output folder")
+    p.add_argument("--tuning-cache", type=Path, default=d.tuning_cache,
+                   help="JSON cache of the tuned baselines")  # fmt: skip
+    p.add_argument("--no-plot", dest="plot", action="store_false")
+    return EvaluateArgs(**vars(p.parse_args(argv)))
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Entry point of ``vivenv-evaluate`` / ``python -m agents.evaluate``."""
+    args = parse_args(argv)
+    settings = EvalSettings(speeds=tuple(args.speeds), episodes=args.episodes, seed=args.seed,
+                            warmup=args.warmup, n_steps=args.n_steps, skip=args.skip)  # fmt: skip
+    t0 = time.perf_counter()
+    report = run_all(args.controllers or default_controllers(), settings, args.tuning_cache)
+    report["settings"] = settings.to_dict()
+    report["elapsed_s"] = time.perf_counter() - t0
+    write_outputs(report, args.out, args.plot)
+    print_table(report)
+    print(f"wrote {args.out}/results.json, results.csv" + (", comparison.png" if args.plot else "")
+          + f" in {report['elapsed_s']:.0f} s")  # fmt: skip
+    return report
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,83 @@
+"""Controllers by name: the names the evaluation command line accepts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from vivenv import SystemParams
+
+from .controllers import Controller, Groundhook, VelocityFeedback, no_absorber, passive
+from .tuning import tuned_device
+
+#: Names of the classical controllers, in table order.
+CLASSICAL = (
+    "none",
+    "passive",
+    "den-hartog",
+    "best-passive",
+    "best-passive-kc",
+    "groundhook-velocity",
+    "groundhook-displacement",
+    "groundhook-velocity-continuous",
+    "groundhook-displacement-continuous",
+    "groundhook-hybrid",
+    "velocity-feedback",
+)
+#: Names whose constants come from ``tuning.optimise_baselines``.
+NEEDS_TUNING = frozenset(
+    {
+        "best-passive",
+        "best-passive-kc",
+        "groundhook-velocity-continuous",
+        "groundhook-displacement-continuous",
+        "groundhook-hybrid",
+        "velocity-feedback",
+    }
+)
+
+
+def make_controller(
+    name: str, tuned: dict[str, Any] | None = None, base: SystemParams | None = None
+) -> Any:
+    """The controller called ``name``, or the trained policy in run directory ``name``.
+
+    Parameters
+    ----------
+    name : str
+        One of ``CLASSICAL`` or a path to a run directory (``config.yaml`` and
+        ``model.zip`` inside).
+    tuned : dict, optional
+        Output of ``tuning.load_or_optimise``; required for ``NEEDS_TUNING``.
+    base : SystemParams, optional
+        The beam and flow (default ``SystemParams()``, the seed's absorber).
+    """
+    base = base or SystemParams()
+    if name not in CLASSICAL:
+        if Path(name).is_dir():
+            from .policy import PolicyController
+
+            return PolicyController.load(name)
+        raise ValueError(f"unknown controller {name!r}: not one of {CLASSICAL} nor a run directory")
+    if name in NEEDS_TUNING and (tuned is None or name not in tuned):
+        raise ValueError(f"controller {name!r} needs tuned constants (agents.tuning)")
+    dev = tuned_device(base)
+    t = (tuned or {}).get(name, {})
+    builders: dict[str, Any] = {
+        "none": lambda: no_absorber(base),
+        "passive": lambda: passive("passive", base),
+        "den-hartog": lambda: passive("den-hartog", dev),
+        "best-passive": lambda: passive("best-passive", dev.replace(c=t["c"])),
+        "best-passive-kc": lambda: passive("best-passive-kc", dev.replace(k=t["k"], c=t["c"])),
+        "groundhook-velocity": lambda: Groundhook("velocity", False, dev),
+        "groundhook-displacement": lambda: Groundhook("displacement", False, dev),
+        "groundhook-velocity-continuous": lambda: Groundhook("velocity", True, dev, t["gain"]),
+        "groundhook-displacement-continuous": lambda: Groundhook(
+            "displacement", True, dev, t["gain"]
+        ),
+        "groundhook-hybrid": lambda: Groundhook("hybrid", False, dev, angle=t["angle"]),
+        "velocity-feedback": lambda: VelocityFeedback(dev, t["gain"]),
+    }
+    controller: Controller = builders[name]()
+    controller.name = name
+    return controller

@@ -1,0 +1,200 @@
+"""Batched evaluation of one controller over a flow-speed grid.
+
+One ``BeamTMDVecEnv`` holds a copy per (speed, episode); every copy starts
+from a developed state (``warmup`` time units with the device's passive
+damping ``params.c``), runs ``n_steps`` control steps, and the first
+``skip`` of them are discarded as the controller's transient. The metrics
+come from the per-step ``info`` of the environment, sampled at the control
+instants (about 29 per first-mode period at ``control_dt = 0.025``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+#: Default grid: across the lock-in of the bare beam (u ~ 1.0-1.5) and of the
+#: beam carrying the absorber (the absorber splits and displaces lock-in).
+DEFAULT_SPEEDS = tuple(float(u) for u in np.round(np.linspace(0.5, 1.6, 12), 6))
+
+
+def parse_speeds(text: str) -> tuple[float, ...]:
+    """``"lo:hi:n"`` (``n`` points, both ends included) or ``"u1,u2,..."``."""
+    try:
+        if ":" in text:
+            lo, hi, n = text.split(":")
+            if int(n) < 1:
+                raise ValueError
+            values = np.linspace(float(lo), float(hi), int(n))
+        else:
+            values = np.array([float(s) for s in text.split(",") if s.strip()])
+    except ValueError:
+        raise ValueError(f"speeds must be 'lo:hi:n' or 'u1,u2,...', got {text!r}") from None
+    if values.size == 0 or not np.all(np.isfinite(values)) or np.any(values < 0):
+        raise ValueError(f"speeds must be finite and >= 0, got {text!r}")
+    return tuple(float(u) for u in np.round(values, 6))
+
+
+@dataclass(frozen=True)
+class EvalSettings:
+    """How a controller is evaluated.
+
+    Attributes
+    ----------
+    speeds : tuple of float
+        Flow speeds ``u`` (dimensionless).
+    episodes : int
+        Episodes per speed (different seeds for the initial wake perturbation).
+    seed : int
+        Base seed; copy ``i`` of the batch is seeded ``seed + i``.
+    warmup : float
+        Time simulated before the first observation with the passive damping
+        ``params.c`` (dimensionless time; the first-mode period is ~0.7).
+    n_steps : int
+        Control steps per episode.
+    skip : int
+        Leading control steps discarded as transient; the metrics cover the
+        remaining ``n_steps - skip`` ("steady part").
+    """
+
+    speeds: tuple[float, ...] = DEFAULT_SPEEDS
+    episodes: int = 2
+    seed: int = 0
+    warmup: float = 25.0
+    n_steps: int = 1000
+    skip: int = 400
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not self.speeds:
+            raise ValueError("speeds must not be empty")
+        for name in ("episodes", "n_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {value!r}")
+        if not isinstance(self.skip, int) or not 0 <= self.skip < self.n_steps:
+            raise ValueError(f"skip must be an int in [0, n_steps), got {self.skip!r}")
+        if not math.isfinite(self.warmup) or self.warmup < 0:
+            raise ValueError(f"warmup must be finite and >= 0, got {self.warmup!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["speeds"] = list(self.speeds)
+        return out
+
+
+@dataclass
+class _Accumulator:
+    """Running sums per batch copy over the steady part."""
+
+    n: int
+    sumsq: np.ndarray = field(init=False)
+    peak: np.ndarray = field(init=False)
+    stroke: np.ndarray = field(init=False)
+    power: np.ndarray = field(init=False)
+    count: np.ndarray = field(init=False)
+    alive: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        for name in ("sumsq", "peak", "stroke", "power", "count"):
+            setattr(self, name, np.zeros(self.n))
+        self.alive = np.ones(self.n, dtype=bool)
+
+    def add(self, infos: Sequence[dict[str, Any]], mask: np.ndarray) -> None:
+        eta = np.array([i["eta_mid"] for i in infos], dtype=float)
+        stroke = np.abs(np.array([i["stroke"] for i in infos], dtype=float))
+        power = np.array([i["power"] for i in infos], dtype=float)
+        m = mask & self.alive
+        self.sumsq += np.where(m, eta * eta, 0.0)
+        self.peak = np.where(m, np.maximum(self.peak, np.abs(eta)), self.peak)
+        self.stroke = np.where(m, np.maximum(self.stroke, stroke), self.stroke)
+        self.power += np.where(m, power, 0.0)
+        self.count += m
+
+
+def _control_dt(venv: Any) -> float:
+    return float(venv.get_attr("control_dt", [0])[0])
+
+
+def rollout(
+    controller: Any,
+    settings: EvalSettings,
+    progress: Callable[[int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Run ``controller`` on every (speed, episode) at once.
+
+    Parameters
+    ----------
+    controller
+        Object with ``env_kwargs``, ``bind(env)`` and SB3-style ``predict``.
+    settings : EvalSettings
+    progress : callable, optional
+        Called with the number of control steps just done.
+
+    Returns
+    -------
+    list of dict
+        One row per speed: ``u``, ``rms`` (mean over episodes), ``rms_std``,
+        ``peak``, ``stroke`` (max |stroke|), ``energy`` (damper energy over
+        the steady part), ``power`` (its mean rate), ``failed`` (episodes
+        that terminated early; their metrics cover the steps before).
+    """
+    from vivenv.vector import BeamTMDVecEnv
+
+    speeds = np.repeat(np.asarray(settings.speeds, float), settings.episodes)
+    kwargs = {**settings.env_kwargs, **controller.env_kwargs, "warmup": settings.warmup}
+    venv = BeamTMDVecEnv(
+        len(speeds), seed=settings.seed, flow_speed=list(speeds),
+        max_episode_steps=settings.n_steps, **kwargs,
+    )  # fmt: skip
+    try:
+        controller.bind(venv)
+        acc = _Accumulator(len(speeds))
+        obs = venv.reset()
+        steady = np.zeros(len(speeds), dtype=bool)
+        for step in range(settings.n_steps):
+            action, _ = controller.predict(obs, deterministic=True)
+            obs, _, dones, infos = venv.step(np.asarray(action, np.float32).reshape(-1, 1))
+            steady[:] = step >= settings.skip
+            acc.add(infos, steady)
+            early = dones & (step < settings.n_steps - 1)
+            acc.alive &= ~early
+            if progress is not None:
+                progress(1)
+        dt = _control_dt(venv)
+    finally:
+        venv.close()
+    return _rows(settings, acc, dt)
+
+
+def _rows(settings: EvalSettings, acc: _Accumulator, dt: float) -> list[dict[str, Any]]:
+    count = np.maximum(acc.count, 1)
+    rms = np.sqrt(acc.sumsq / count)
+    power = acc.power / count
+    energy = acc.power * dt
+    e = settings.episodes
+    rows = []
+    for i, u in enumerate(settings.speeds):
+        s = slice(i * e, (i + 1) * e)
+        rows.append(
+            {
+                "u": u,
+                "rms": float(rms[s].mean()),
+                "rms_std": float(rms[s].std()),
+                "peak": float(acc.peak[s].mean()),
+                "stroke": float(acc.stroke[s].max()),
+                "energy": float(energy[s].mean()),
+                "power": float(power[s].mean()),
+                "failed": int((~acc.alive[s]).sum()),
+            }
+        )
+    return rows
+
+
+def mean_rms(rows: Sequence[dict[str, Any]]) -> float:
+    """The headline figure: RMS midspan amplitude averaged over the grid."""
+    return float(np.mean([r["rms"] for r in rows]))

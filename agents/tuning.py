@@ -1,0 +1,247 @@
+"""Absorber designs: Den Hartog's closed forms and numerically tuned baselines.
+
+The numerical optimum depends on the evaluation (grid, episodes, warm-up,
+environment defaults, model parameters), so it is cached in a small JSON
+(``agents/tuned_baselines.json``) together with everything it was computed
+for, and recomputed when any of that differs.
+
+Devices. The seed's absorber (``beta = 0.3, k = 100``) is tuned to
+``sqrt(k / beta) = 18.3``, twice the beam's first frequency (8.79), so it
+mostly adds mass and its damping barely matters. The semi-active and active
+controllers therefore drive the Den Hartog-tuned absorber (same mass,
+``k`` from the optimal frequency ratio), and the constant-c optimum
+("best-passive") is computed on that same device; "best-passive-kc" frees
+``k`` too.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize, minimize_scalar
+
+from vivenv import SimulationDiverged, SystemParams
+
+from .controllers import Groundhook, VelocityFeedback, passive
+from .rollout import EvalSettings, mean_rms, rollout
+
+DEFAULT_CACHE = Path(__file__).with_name("tuned_baselines.json")
+#: Settings remembered in the cache (the oldest are dropped first).
+MAX_CACHE_ENTRIES = 8
+#: Bump when the tuning procedure changes, to invalidate cached results.
+TUNING_VERSION = 1
+#: log-space search intervals (natural log) and scan points per scalar search.
+#: The upper damping bound keeps the absorber's relative-motion decay rate
+#: ``c (1/beta + 2/(1 + m_a))`` within the explicit stability range of the
+#: environment's integration step; the optimum lies far inside.
+LOG_C_RANGE = (math.log(0.05), math.log(20.0))
+LOG_GAIN_RANGE = (math.log(0.05), math.log(200.0))
+N_SCAN = 7
+NM_OPTIONS = {"xatol": 0.02, "fatol": 1e-7, "maxfev": 40}
+#: Mixing angle of the hybrid groundhook law, degrees (0: velocity, 90: displacement).
+HYBRID_ANGLE_RANGE = (0.0, 90.0)
+
+
+@dataclass(frozen=True)
+class DenHartog:
+    """Den Hartog's optimum for a TMD on an undamped primary under harmonic force.
+
+    Attributes
+    ----------
+    mass_ratio : float
+        ``m = 2 beta / (1 + m_a)``: absorber mass over the first mode's
+        effective mass at midspan, ``(1 + m_a) / 2`` (``phi_1(1/2) = sqrt 2``).
+    freq_ratio : float
+        ``f = omega_tmd / omega_1 = 1 / (1 + m)``.
+    zeta : float
+        ``sqrt(3 m / (8 (1 + m)**3))``, relative to Den Hartog's critical
+        damping ``2 beta omega_1`` (absorber mass, primary frequency).
+    omega_1 : float
+        The beam's first frequency in fluid, ``pi**2 / sqrt(1 + m_a)``.
+    k, c : float
+        ``k = beta (f omega_1)**2`` and ``c = 2 zeta beta omega_1``.
+    """
+
+    mass_ratio: float
+    freq_ratio: float
+    zeta: float
+    omega_1: float
+    k: float
+    c: float
+
+
+def den_hartog(params: SystemParams) -> DenHartog:
+    """Den Hartog tuning of ``params``' absorber (mass ``beta``) for the first mode."""
+    if not 0.49 < params.xi_tmd < 0.51:
+        raise ValueError(
+            f"Den Hartog tuning assumes a midspan absorber, got xi_tmd={params.xi_tmd}"
+        )
+    m = 2.0 * params.beta / (1.0 + params.m_a)
+    f = 1.0 / (1.0 + m)
+    zeta = math.sqrt(3.0 * m / (8.0 * (1.0 + m) ** 3))
+    w1 = params.omega_1
+    return DenHartog(m, f, zeta, w1, params.beta * (f * w1) ** 2, 2.0 * zeta * params.beta * w1)
+
+
+def tuned_device(base: SystemParams | None = None) -> SystemParams:
+    """The Den Hartog-tuned absorber that the adaptive controllers drive."""
+    base = base or SystemParams()
+    dh = den_hartog(base)
+    return base.replace(k=dh.k, c=dh.c)
+
+
+# ------------------------------------------------------------------ numerics
+def _search(
+    f: Callable[[float], float], lo: float, hi: float, log_scale: bool = True
+) -> tuple[float, float]:
+    """Minimise ``f`` over ``[exp(lo), exp(hi)]`` (or ``[lo, hi]``): a scan, then Brent.
+
+    The coarse scan guards against the local minima that switching laws produce.
+    """
+    to_x = math.exp if log_scale else float
+    grid = np.linspace(lo, hi, N_SCAN)
+    values = [f(to_x(s)) for s in grid]
+    i = int(np.argmin(values))
+    a, b = grid[max(i - 1, 0)], grid[min(i + 1, N_SCAN - 1)]
+    res = minimize_scalar(lambda s: f(to_x(s)), bounds=(a, b), method="bounded",
+                          options={"xatol": 0.02})  # fmt: skip
+    if res.fun < values[i]:
+        return to_x(float(res.x)), float(res.fun)
+    return to_x(float(grid[i])), float(values[i])
+
+
+def _score(controller: Any, settings: EvalSettings) -> float:
+    try:
+        return mean_rms(rollout(controller, settings))
+    except SimulationDiverged:  # a candidate outside the integrator's range is no optimum
+        return math.inf
+
+
+def _best_c(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
+    c, val = _search(lambda c: _score(passive("p", dev.replace(c=c)), s), *LOG_C_RANGE)
+    return {"k": dev.k, "c": c, "mean_rms": val}
+
+
+def _best_kc(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
+    def f(x: np.ndarray) -> float:
+        return _score(passive("p", dev.replace(k=math.exp(x[0]), c=math.exp(x[1]))), s)
+
+    start = [math.log(dev.k), math.log(done["best-passive"]["c"])]
+    res = minimize(f, start, method="Nelder-Mead", options=NM_OPTIONS)
+    k, c = (math.exp(v) for v in res.x)
+    return {"k": k, "c": c, "mean_rms": float(res.fun)}
+
+
+def _gain(make: Callable[[float], Any]) -> Callable[..., dict[str, Any]]:
+    def tune(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
+        g, val = _search(lambda g: _score(make(dev, g), s), *LOG_GAIN_RANGE)
+        return {"gain": g, "mean_rms": val}
+
+    return tune
+
+
+def _hybrid(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
+    deg, val = _search(lambda a: _score(Groundhook("hybrid", False, dev, angle=a), s),
+                       *HYBRID_ANGLE_RANGE, log_scale=False)  # fmt: skip
+    return {"angle": deg, "mean_rms": val}
+
+
+#: Name -> tuner(device, settings, already tuned) -> constants; in dependency order.
+TUNERS: dict[str, Callable[..., dict[str, Any]]] = {
+    "best-passive": _best_c,
+    "best-passive-kc": _best_kc,
+    "groundhook-velocity-continuous": _gain(lambda d, g: Groundhook("velocity", True, d, g)),
+    "groundhook-displacement-continuous": _gain(
+        lambda d, g: Groundhook("displacement", True, d, g)
+    ),
+    "groundhook-hybrid": _hybrid,
+    "velocity-feedback": _gain(lambda d, g: VelocityFeedback(d, g)),
+}
+
+
+def optimise_baselines(
+    settings: EvalSettings,
+    base: SystemParams | None = None,
+    log: Callable[[str], None] = print,
+    done: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Numerically tuned constants of the baselines (see the module docstring).
+
+    Entries already in ``done`` are kept; the others are computed.
+    """
+    dev = tuned_device(base)
+    out = dict(done or {})
+    for name, tuner in TUNERS.items():
+        if name not in out:
+            out[name] = tuner(dev, settings, out)
+            log(f"{name}: {out[name]}")
+    return out
+
+
+# --------------------------------------------------------------------- cache
+def _env_defaults() -> dict[str, Any]:
+    from vivenv.env import BeamTMDEnv
+
+    sig = inspect.signature(BeamTMDEnv.__init__)
+    names = ("control_dt", "c_min", "c_max", "F_max", "eta_ref", "dt", "observation")
+    return {n: sig.parameters[n].default for n in names if n in sig.parameters}
+
+
+def _physics(params: SystemParams) -> dict[str, Any]:
+    """The fields with defaults resolved (``gamma=None`` means ``mu * r``)."""
+    out = params.to_dict()
+    if hasattr(params, "gamma_value"):
+        out["gamma"] = params.gamma_value
+    return out
+
+
+def cache_key(settings: EvalSettings, base: SystemParams | None = None) -> dict[str, Any]:
+    """Everything the tuned values depend on (JSON round-tripped, so comparable)."""
+    key = {
+        "version": TUNING_VERSION,
+        "settings": settings.to_dict(),
+        "params": _physics(base or SystemParams()),
+        "env_defaults": _env_defaults(),
+    }
+    return json.loads(json.dumps(key, sort_keys=True, default=str))
+
+
+def load_or_optimise(
+    settings: EvalSettings,
+    base: SystemParams | None = None,
+    cache: Path | str = DEFAULT_CACHE,
+    log: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Tuned baselines for ``settings``, from ``cache`` if it holds them."""
+    cache = Path(cache)
+    key = cache_key(settings, base)
+    entries: list[dict[str, Any]] = []
+    if cache.exists():
+        entries = json.loads(cache.read_text()).get("entries", [])
+    entry = next((e for e in entries if e.get("key") == key), None)
+    done = dict(entry["values"]) if entry else {}
+    if set(TUNERS) <= set(done):
+        return done
+    log(f"tuning baselines for these settings ({cache} lacks them); this takes a few minutes")
+    values = optimise_baselines(settings, base, log=log, done=done)
+    # Forget the oldest other settings, but never the default evaluation's.
+    others = [e for e in entries if e.get("key") != key]
+    default = cache_key(EvalSettings(), base)
+    keep = [e for e in others if e.get("key") == default]
+    rest = [e for e in others if e.get("key") != default]
+    room = max(MAX_CACHE_ENTRIES - 1 - len(keep), 0)
+    entries = keep + rest[max(len(rest) - room, 0) :]
+    entries.append({"key": key, "values": values})
+    try:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps({"entries": entries}, indent=1, sort_keys=True) + "\n")
+    except OSError as err:  # e.g. an installed, read-only package
+        log(f"could not write the tuning cache {cache}: {err}")
+    return values

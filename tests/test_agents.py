@@ -1,0 +1,302 @@
+"""Tests of the agents package: control laws, tuning, evaluation and training."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from agents import evaluate, registry, tuning
+from agents.controllers import Groundhook, VelocityFeedback, damping_to_action, env_info
+from agents.rollout import EvalSettings, mean_rms, parse_speeds, rollout
+from vivenv import SystemParams
+from vivenv.env import BeamTMDEnv
+
+DEVICE = tuning.tuned_device()
+NAMES = ("eta", "eta_dot", "eta_ddot", "stroke", "stroke_rate", "action")
+# A short evaluation: two speeds, one on each side of lock-in.
+TINY = EvalSettings(speeds=(0.8, 1.3), episodes=1, warmup=2.0, n_steps=120, skip=40)
+FAKE_TUNED = {
+    "best-passive": {"k": DEVICE.k, "c": 2.5},
+    "best-passive-kc": {"k": 12.0, "c": 2.0},
+    "groundhook-velocity-continuous": {"gain": 5.0},
+    "groundhook-displacement-continuous": {"gain": 5.0},
+    "groundhook-hybrid": {"angle": 55.0},
+    "velocity-feedback": {"gain": 2.0},
+}
+
+
+@pytest.fixture(scope="module")
+def env() -> BeamTMDEnv:
+    return BeamTMDEnv(params=DEVICE)
+
+
+def phys_obs(env: BeamTMDEnv, **values: float) -> np.ndarray:
+    """An observation holding the given physical sensor values (others 0)."""
+    obs = np.zeros(len(env.obs_names))
+    for name, v in values.items():
+        obs[env.obs_names.index(name)] = v
+    return obs / env.obs_scale
+
+
+# --------------------------------------------------------------- Den Hartog
+def test_den_hartog_equals_closed_forms() -> None:
+    p = SystemParams()
+    dh = tuning.den_hartog(p)
+    m = 2 * p.beta / (1 + p.m_a)
+    w1 = math.pi**2 / math.sqrt(1 + p.m_a)
+    assert dh.mass_ratio == pytest.approx(m, rel=1e-12)
+    assert dh.freq_ratio == pytest.approx(1 / (1 + m), rel=1e-12)
+    assert dh.zeta == pytest.approx(math.sqrt(3 * m / (8 * (1 + m) ** 3)), rel=1e-12)
+    assert dh.k == pytest.approx(p.beta * (w1 / (1 + m)) ** 2, rel=1e-12)
+    assert dh.c == pytest.approx(2 * dh.zeta * p.beta * w1, rel=1e-12)
+
+
+def _receptance(w: np.ndarray, mu: float, f: float, c: float) -> np.ndarray:
+    """|X / (F/K)| of a unit undamped primary with an absorber (mass mu, tuning f)."""
+    k = mu * f**2
+    a, b, d = 1 - w**2 + k + 1j * w * c, -(k + 1j * w * c), k - mu * w**2 + 1j * w * c
+    return np.abs(d / (a * d - b * b))
+
+
+def test_den_hartog_damping_convention_is_nearly_minimax() -> None:
+    # Invariant of Den Hartog's design: at f = 1/(1+m) the two fixed points
+    # have equal height and the damping c = 2 zeta m Omega_n (absorber mass,
+    # *primary* frequency) almost minimises the resonant peak.
+    dh = tuning.den_hartog(SystemParams())
+    mu, f = dh.mass_ratio, dh.freq_ratio
+    w = np.linspace(0.3, 1.8, 30001)
+    h0, hinf = _receptance(w, mu, f, 0.0), _receptance(w, mu, f, 1e6)
+    cross = np.flatnonzero(np.diff(np.sign(h0 - hinf)))
+    heights = [_receptance(w[i : i + 1], mu, f, 1.0)[0] for i in cross[-2:]]
+    assert heights[0] == pytest.approx(heights[1], rel=1e-2)
+    peak = _receptance(w, mu, f, 2 * dh.zeta * mu).max()
+    best = min(_receptance(w, mu, f, c).max() for c in np.linspace(0.05, 1.0, 200))
+    assert peak < 1.01 * best
+
+
+def test_den_hartog_rejects_off_midspan_absorber() -> None:
+    with pytest.raises(ValueError, match="xi_tmd=0.3"):
+        tuning.den_hartog(SystemParams(xi_tmd=0.3))
+
+
+# ---------------------------------------------------------------- groundhook
+@pytest.mark.parametrize("signal, sensor", [("velocity", "eta_dot"), ("displacement", "eta")])
+def test_on_off_groundhook_switches_on_sign(env: BeamTMDEnv, signal: str, sensor: str) -> None:
+    law = Groundhook(signal, False, DEVICE).bind(env)
+    opposing = phys_obs(env, **{sensor: 0.01, "stroke_rate": -0.02})
+    aiding = phys_obs(env, **{sensor: 0.01, "stroke_rate": 0.02})
+    still = phys_obs(env, **{sensor: 0.01})
+    a, _ = law.predict(np.stack([opposing, aiding, still]))
+    assert a.shape == (3, 1) and a.dtype == np.float32
+    cfg = env.config
+    c = [env.action_to_damping(x) for x in a[:, 0]]
+    assert c == pytest.approx([cfg.c_max, cfg.c_min, cfg.c_max])
+    single, state = law.predict(aiding)
+    assert single.shape == (1,) and state is None
+
+
+def test_continuous_groundhook_gives_the_ideal_force_within_range(env: BeamTMDEnv) -> None:
+    g = 0.5
+    law = Groundhook("velocity", True, DEVICE, gain=g).bind(env)
+    v, rel = 0.02, -0.01
+    c = law.damping(np.array([[0, v, 0, 0, rel, 0]]))[0]
+    assert c * rel == pytest.approx(-g * v)  # damper force on the beam = -g eta'
+    big = law.damping(np.array([[0, v, 0, 0, -1e-6, 0], [0, v, 0, 0, +0.01, 0]]))
+    assert big.tolist() == pytest.approx([env.config.c_max, env.config.c_min])
+    law_d = Groundhook("displacement", True, DEVICE, gain=g).bind(env)
+    eta = 0.001
+    c = law_d.damping(np.array([[eta, 0, 0, 0, rel, 0]]))[0]
+    assert c * rel == pytest.approx(-g * DEVICE.omega_1 * eta)
+
+
+def test_damping_to_action_matches_env(env: BeamTMDEnv) -> None:
+    info = env_info(env)
+    for c in (0.0, 0.05, 1.0, 3.3, 5.0, 9.0):
+        assert damping_to_action(c, info) == pytest.approx(env.damping_to_action(c))
+
+
+def test_velocity_feedback_pushes_beam_against_its_velocity(env: BeamTMDEnv) -> None:
+    active = BeamTMDEnv(params=DEVICE, control="active")
+    law = VelocityFeedback(DEVICE, gain=3.0).bind(active)
+    a, _ = law.predict(np.stack([phys_obs(active, eta_dot=0.01), phys_obs(active, eta_dot=1.0)]))
+    force = [active.action_to_force(x) for x in a[:, 0]]
+    # +F on the mass, -F on the beam: the beam feels -3 eta', saturated at F_max.
+    assert force == pytest.approx([0.03, active.config.F_max], rel=1e-6)
+
+
+def test_controller_input_checks(env: BeamTMDEnv) -> None:
+    law = Groundhook("velocity", False, DEVICE)
+    with pytest.raises(RuntimeError, match="bind"):
+        law.predict(np.zeros(6))
+    with pytest.raises(ValueError, match=r"got \(2, 5\)"):
+        law.bind(env).predict(np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="signal must be one of"):
+        Groundhook("acceleration", False, DEVICE)
+    with pytest.raises(ValueError, match="gain must be finite and > 0, got -1"):
+        Groundhook("velocity", True, DEVICE, gain=-1)
+
+
+def test_registry_builds_every_classical_controller() -> None:
+    for name in registry.CLASSICAL:
+        c = registry.make_controller(name, FAKE_TUNED)
+        assert c.name == name and c.describe()["name"] == name
+    assert registry.make_controller("none").env_kwargs["absorber"] == "none"
+    p = registry.make_controller("best-passive", FAKE_TUNED).env_kwargs["params"]
+    assert (p.k, p.c) == (DEVICE.k, 2.5)
+    with pytest.raises(ValueError, match="unknown controller 'nope'"):
+        registry.make_controller("nope")
+    with pytest.raises(ValueError, match="needs tuned constants"):
+        registry.make_controller("best-passive")
+
+
+# ----------------------------------------------------------------- rollout
+def test_parse_speeds() -> None:
+    assert parse_speeds("0.5:1.6:12") == tuple(np.round(np.linspace(0.5, 1.6, 12), 6))
+    assert parse_speeds("0.8,1.2") == (0.8, 1.2)
+    with pytest.raises(ValueError, match="'0.5:1'"):
+        parse_speeds("0.5:1")
+
+
+def test_settings_validation() -> None:
+    with pytest.raises(ValueError, match="skip must be an int in"):
+        EvalSettings(n_steps=10, skip=10)
+
+
+def test_passive_rollout_matches_direct_simulation() -> None:
+    # The batched evaluation of a passive absorber reproduces the Simulator:
+    # same reset state, held damping, same RMS over the steady part.
+    s = EvalSettings(speeds=(1.0,), episodes=1, warmup=1.0, n_steps=80, skip=20)
+    ctrl = registry.make_controller("den-hartog")
+    rows = rollout(ctrl, s)
+    env = BeamTMDEnv(params=DEVICE, control="active", flow_speed=1.0, warmup=1.0)
+    env.reset(seed=s.seed)
+    eta = [env.step(np.zeros(1))[4]["eta_mid"] for _ in range(s.n_steps)]
+    assert rows[0]["rms"] == pytest.approx(np.sqrt(np.mean(np.square(eta[s.skip :]))), rel=1e-9)
+    assert rows[0]["peak"] == pytest.approx(np.max(np.abs(eta[s.skip :])), rel=1e-9)
+    assert rows[0]["energy"] > 0 and rows[0]["failed"] == 0
+
+
+# ------------------------------------------------------------------ tuning
+def test_search_finds_a_scalar_minimum() -> None:
+    x, f = tuning._search(lambda c: (math.log(c) - math.log(3.0)) ** 2, *tuning.LOG_C_RANGE)
+    assert x == pytest.approx(3.0, rel=0.03) and f < 1e-3
+    x, _ = tuning._search(lambda a: abs(a - 55.0), *tuning.HYBRID_ANGLE_RANGE, log_scale=False)
+    assert x == pytest.approx(55.0, abs=0.1)
+
+
+def test_tuning_cache_reuses_and_recomputes(tmp_path, monkeypatch) -> None:
+    calls = []
+
+    def fake(settings, base=None, log=print, done=None):
+        calls.append(settings)
+        return {name: {"c": float(len(calls))} for name in tuning.TUNERS}
+
+    monkeypatch.setattr(tuning, "optimise_baselines", fake)
+    cache = tmp_path / "tuned.json"
+    quiet = {"cache": cache, "log": lambda s: None}
+    a = tuning.load_or_optimise(TINY, **quiet)
+    b = tuning.load_or_optimise(TINY, **quiet)
+    other = EvalSettings(speeds=(0.9,), episodes=1, warmup=2.0, n_steps=120, skip=40)
+    c = tuning.load_or_optimise(other, **quiet)
+    assert a == b and a["best-passive"] == {"c": 1.0} and c["best-passive"]["c"] == 2.0
+    assert len(calls) == 2
+    stored = json.loads(cache.read_text())["entries"]
+    assert [e["key"]["settings"]["speeds"] for e in stored] == [[0.8, 1.3], [0.9]]
+
+
+def test_tuning_fills_in_only_missing_entries(monkeypatch) -> None:
+    seen = []
+    monkeypatch.setattr(
+        tuning, "TUNERS", {"a": lambda d, s, done: seen.append("a") or {"x": 1},
+                           "b": lambda d, s, done: {"y": done["a"]["x"] + 1}},
+    )  # fmt: skip
+    out = tuning.optimise_baselines(TINY, log=lambda s: None, done={"a": {"x": 5}})
+    assert out == {"a": {"x": 5}, "b": {"y": 6}} and seen == []
+
+
+# ---------------------------------------------------------------- evaluate
+def test_evaluate_two_speed_grid(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(tuning, "optimise_baselines", lambda *a, **k: FAKE_TUNED)
+    monkeypatch.setattr(tuning, "TUNERS", dict.fromkeys(FAKE_TUNED))
+    out = tmp_path / "res"
+    argv = ["--controllers", "none", "best-passive", "groundhook-velocity",
+            "groundhook-displacement-continuous", "--speeds", "0.8,1.3", "--episodes", "1",
+            "--warmup", "2", "--n-steps", "120", "--skip", "40", "--out", str(out),
+            "--tuning-cache", str(tmp_path / "t.json")]  # fmt: skip
+    report = evaluate.main(argv)
+    saved = json.loads((out / "results.json").read_text())
+    assert set(saved["controllers"]) == {"none", "best-passive", "groundhook-velocity",
+                                         "groundhook-displacement-continuous"}  # fmt: skip
+    none = saved["controllers"]["none"]
+    assert len(none["rows"]) == 2 and none["mean_rms"] == pytest.approx(mean_rms(none["rows"]))
+    assert none["arr_vs_none"] == 0.0
+    assert saved["controllers"]["best-passive"]["arr_vs_best_passive"] == 0.0
+    row = saved["controllers"]["groundhook-velocity"]["rows"][1]
+    assert row["arr_peak_vs_none"] == pytest.approx(
+        (none["rows"][1]["peak"] - row["peak"]) / none["rows"][1]["peak"] * 100
+    )
+    assert (out / "results.csv").read_text().count("\n") == 1 + 4 * 2
+    assert (out / "comparison.png").stat().st_size > 1000
+    assert report["controllers"]["none"]["rows"][0]["u"] == 0.8
+
+
+# ---------------------------------------------------------------- training
+def test_config_loading_and_overrides(tmp_path) -> None:
+    from agents import train
+
+    cfg = train.load_config("ppo", "vivenv/BeamTMD-v0")
+    assert cfg["policy_kwargs"]["activation_fn"] == "tanh" and "hyperparams" in cfg
+    assert train.parse_overrides(["gamma=0.9", "net=[8, 8]"]) == {"gamma": 0.9, "net": [8, 8]}
+    with pytest.raises(ValueError, match="key=value, got 'gamma'"):
+        train.parse_overrides(["gamma"])
+    with pytest.raises(ValueError, match="unknown activation_fn 'swish'"):
+        train.algo_kwargs({"policy_kwargs": {"activation_fn": "swish"}})
+    with pytest.raises(ValueError, match="no hyperparameter file for algo 'a2c'"):
+        train.load_config("a2c", "vivenv/BeamTMD-v0", tmp_path)
+
+
+def test_tiny_training_run_saves_reloads_and_evaluates(tmp_path) -> None:
+    from agents import policy, train
+
+    argv = ["--algo", "ppo", "--seed", "3", "--total-timesteps", "256", "--n-envs", "2",
+            "-p", "n_steps=64", "batch_size=64", "n_epochs=1", "-s", "max_episode_steps=100",
+            "eval.freq=128", "eval.speeds=[0.8]", "checkpoint_freq=128",
+            "--run-root", str(tmp_path), "--run-name", "tiny", "--no-progress"]  # fmt: skip
+    run_dir = train.main(argv)
+    for f in ("model.zip", "vecnormalize.pkl", "config.yaml", "command.txt", "seed.txt",
+              "best/best_model.zip", "best/vecnormalize.pkl", "eval/evaluations.npz"):  # fmt: skip
+        assert (run_dir / f).is_file(), f
+    assert list((run_dir / "checkpoints").glob("model_*_steps.zip"))
+    assert list((run_dir / "tb").iterdir())
+    assert registry.make_controller(str(run_dir / "best")).name == "tiny/best"
+    assert (run_dir / "seed.txt").read_text().strip() == "3"
+    assert "--total-timesteps 256" in (run_dir / "command.txt").read_text()
+    cfg = policy.read_config(run_dir)
+    assert train.resolve(train.TrainArgs(from_run=run_dir)) == cfg
+    assert cfg["env_kwargs"]["params"]["k"] == pytest.approx(DEVICE.k)
+    ctrl = registry.make_controller(str(run_dir))
+    assert ctrl.env_kwargs["params"] == DEVICE and "warmup" not in ctrl.env_kwargs
+    rows = rollout(ctrl, TINY)
+    assert [r["u"] for r in rows] == [0.8, 1.3] and all(r["rms"] > 0 for r in rows)
+    a1, _ = ctrl.predict(np.zeros((4, 6), np.float32))
+    a2, _ = ctrl.predict(np.zeros((4, 6), np.float32))
+    assert a1.shape == (4, 1) and np.array_equal(a1, a2)
+
+
+def test_training_is_seeded(tmp_path) -> None:
+    from agents import train
+    from agents.policy import PolicyController
+
+    def run(name: str) -> np.ndarray:
+        argv = ["--seed", "5", "--total-timesteps", "128", "--n-envs", "2", "-p", "n_steps=64",
+                "batch_size=64", "n_epochs=1", "-s", "max_episode_steps=50",
+                "env_kwargs.warmup=0.5", "--run-root", str(tmp_path), "--run-name", name,
+                "--no-progress"]  # fmt: skip
+        ctrl = PolicyController.load(train.main(argv))
+        return np.concatenate([p.detach().numpy().ravel() for p in ctrl.model.policy.parameters()])
+
+    first, second = run("a"), run("b")
+    assert np.array_equal(first, second)
