@@ -58,6 +58,7 @@ def _style(name: str) -> dict[str, Any]:
         "groundhook-displacement": {"color": "C8", "ls": "-."},
         "groundhook-velocity-continuous": {"color": "C2", "ls": ":"},
         "groundhook-displacement-continuous": {"color": "C8", "ls": ":"},
+        "groundhook-hybrid": {"color": "C6", "ls": "-.", "lw": 1.6},
         "velocity-feedback": {"color": "C4", "ls": ":"},
     }
     return fixed.get(name, {"color": "C3", "lw": 2.0})  # a trained policy
