@@ -6,10 +6,11 @@ does. Every controller shares SB3's ``predict(obs, deterministic=True) ->
 policies alike.
 """
 
+from vivenv.tmd import DenHartog, den_hartog, tuned_device
+
 from .controllers import Controller, Groundhook, VelocityFeedback, no_absorber, passive
 from .registry import CLASSICAL, make_controller
 from .rollout import DEFAULT_SPEEDS, EvalSettings, rollout
-from .tuning import DenHartog, den_hartog, tuned_device
 
 __all__ = [
     "CLASSICAL",

@@ -11,10 +11,10 @@ import pytest
 from agents import evaluate, registry, tuning
 from agents.controllers import Groundhook, VelocityFeedback, damping_to_action, env_info
 from agents.rollout import EvalSettings, mean_rms, parse_speeds, rollout
-from vivenv import SystemParams
+from vivenv import SystemParams, tmd
 from vivenv.env import BeamTMDEnv
 
-DEVICE = tuning.tuned_device()
+DEVICE = tmd.tuned_device()
 NAMES = ("eta", "eta_dot", "eta_ddot", "stroke", "stroke_rate", "action")
 # A short evaluation: two speeds, one on each side of lock-in.
 TINY = EvalSettings(speeds=(0.8, 1.3), episodes=1, warmup=2.0, n_steps=120, skip=40)
@@ -44,7 +44,7 @@ def phys_obs(env: BeamTMDEnv, **values: float) -> np.ndarray:
 # --------------------------------------------------------------- Den Hartog
 def test_den_hartog_equals_closed_forms() -> None:
     p = SystemParams()
-    dh = tuning.den_hartog(p)
+    dh = tmd.den_hartog(p)
     m = 2 * p.beta / (1 + p.m_a)
     w1 = math.pi**2 / math.sqrt(1 + p.m_a)
     assert dh.mass_ratio == pytest.approx(m, rel=1e-12)
@@ -65,7 +65,7 @@ def test_den_hartog_damping_convention_is_nearly_minimax() -> None:
     # Invariant of Den Hartog's design: at f = 1/(1+m) the two fixed points
     # have equal height and the damping c = 2 zeta m Omega_n (absorber mass,
     # *primary* frequency) almost minimises the resonant peak.
-    dh = tuning.den_hartog(SystemParams())
+    dh = tmd.den_hartog(SystemParams())
     mu, f = dh.mass_ratio, dh.freq_ratio
     w = np.linspace(0.3, 1.8, 30001)
     h0, hinf = _receptance(w, mu, f, 0.0), _receptance(w, mu, f, 1e6)
@@ -79,7 +79,7 @@ def test_den_hartog_damping_convention_is_nearly_minimax() -> None:
 
 def test_den_hartog_rejects_off_midspan_absorber() -> None:
     with pytest.raises(ValueError, match="xi_tmd=0.3"):
-        tuning.den_hartog(SystemParams(xi_tmd=0.3))
+        tmd.den_hartog(SystemParams(xi_tmd=0.3))
 
 
 # ---------------------------------------------------------------- groundhook

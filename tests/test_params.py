@@ -90,3 +90,14 @@ def test_presets():
     assert preset("in-vacuo").m_a == 0.0
     with pytest.raises(ValueError, match="unknown preset 'water'"):
         preset("water")
+
+
+def test_tuned_preset_is_den_hartog():
+    from vivenv.tmd import den_hartog
+
+    p = preset("tuned")
+    dh = den_hartog(SystemParams())
+    m = 2 * p.beta / (1 + p.m_a)
+    assert math.sqrt(p.k / p.beta) == pytest.approx(p.omega_1 / (1 + m), rel=1e-12)
+    assert (p.k, p.c) == pytest.approx((dh.k, dh.c), rel=1e-12)
+    assert p.replace(k=100.0, c=0.5) == SystemParams()
