@@ -5,8 +5,9 @@ Compares, on the default system at u = 1 (a lock-in point):
 - vivenv's ETDRK4 at the default step (exact 2x2 modal blocks);
 - a plain explicit RK4 on the same compiled right-hand side, at the largest
   step that stays stable (found by bisection: Kelvin-Voigt sets it);
-- scipy ``solve_ivp`` (DOP853, and Radau for many modes) on the same RHS at a
-  tolerance giving about the same accuracy as the default step.
+- scipy ``solve_ivp`` (DOP853, and Radau) on the same RHS over a range of
+  tolerances, and the speed-up at matched accuracy: against the loosest
+  tolerance whose error is no larger than the default step's.
 
 Also reports each path's error against a tight DOP853 reference and the
 compile time of the first call (kept out of the throughput figures).
@@ -107,16 +108,25 @@ def bench(n_modes: int, duration: float, u: float = 1.0) -> None:
         ("ETDRK4 (vivenv)", sim.dt, t_e, err(x_e)),
         ("plain RK4, 0.9 x stable step", h_rk, t_r, err(x_r)),
     ]
-    for method, rtol in (("DOP853", 1e-5), ("Radau", 1e-5)):
+    e_fast = err(x_e)
+    matched = {}
+    for method in ("DOP853", "Radau"):
         if method == "DOP853" and n_modes > 10:
-            continue
-        t_s, sol = timed(lambda m=method, r=rtol: reference_solve(
-            p, duration, u, x0, t_eval, rtol=r, atol=1e-9, method=m), repeat=1)  # fmt: skip
-        rows.append((f"solve_ivp {method} rtol {rtol:g}", float("nan"), t_s, err(sol.states[-1])))
+            continue  # explicit: the Kelvin-Voigt stiffness makes it crawl
+        for rtol in (1e-3, 1e-4, 1e-5, 1e-6):
+            t_s, sol = timed(lambda m=method, r=rtol: reference_solve(
+                p, duration, u, x0, t_eval, rtol=r, atol=r * 1e-3, method=m), repeat=1)  # fmt: skip
+            e_s = err(sol.states[-1])
+            rows.append((f"solve_ivp {method} rtol {rtol:g}", float("nan"), t_s, e_s))
+            if e_s <= e_fast and method not in matched:
+                matched[method] = (rtol, t_s)
     print(f"{'path':34s} {'step':>10s} {'wall s':>9s} {'sim-time/s':>11s} {'speed-up':>9s} "
           f"{'rel. error':>11s}")  # fmt: skip
     for name, h, t, e in rows:
         print(f"{name:34s} {h:10.2e} {t:9.4f} {duration / t:11.1f} {t / t_e:8.1f}x {e:11.2e}")
+    for method, (rtol, t_s) in matched.items():
+        print(f"at matched accuracy (error <= {e_fast:.1e}): solve_ivp {method} needs rtol "
+              f"{rtol:g}, {t_s / t_e:.0f}x the ETDRK4 time")
 
 
 def _etd(sim, x0, n, u):

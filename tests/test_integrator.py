@@ -53,6 +53,17 @@ def test_order_on_the_stiff_system(n_modes):
     assert np.all(orders > 3.5), (orders, errs)
 
 
+@pytest.mark.parametrize("n_modes, tol", [(10, 1e-6), (20, 2e-6)])
+def test_error_below_the_default_step(n_modes, tol):
+    """Below dt = 5e-3 the explicit absorber costs ETDRK4 its stiff order (docs/model.md
+    5.3); the error still falls monotonically and stays below 1e-6 of the amplitude."""
+    p = SystemParams(n_modes=n_modes)
+    ref = Simulator(p, 1e-4).simulate(4.0, 1.0, sample_dt=0.02)
+    errs = [_rel_err(Simulator(p, dt).simulate(4.0, 1.0, sample_dt=0.02).midspan, ref.midspan)
+            for dt in (0.005, 0.0025, 0.00125)]  # fmt: skip
+    assert errs[0] < tol and errs[0] > errs[1] > errs[2], errs
+
+
 @pytest.mark.parametrize("nonlinearity", ["local", "stretching"])
 def test_energy_is_conserved_without_damping_and_forcing(nonlinearity):
     p = SystemParams(mu=0.0, gamma=0.0, c=0.0, c_D=0.0, c_L=0.0, nonlinearity=nonlinearity)

@@ -1,6 +1,6 @@
 """Time integration: the fast fixed-step path and the adaptive reference.
 
-``Simulator`` wraps the compiled Lawson RK4 kernel (one call per
+``Simulator`` wraps the compiled ETDRK4 kernel (one call per
 ``advance``); ``reference_solve`` integrates the same right-hand side with
 ``scipy.integrate.solve_ivp`` at tight tolerances, for verification.
 """
@@ -16,12 +16,12 @@ from . import _kernels as K
 from .model import Assembled, assemble, midspan_displacement, stroke
 from .params import SystemParams
 
-#: Default integration step (dimensionless time). With the exact linear
+#: Default integration step (dimensionless time). With the exact modal
 #: blocks the step is limited by accuracy, not stability (runs stay bounded
-#: up to dt = 0.02). At 2e-3 the midspan response of the default system over
-#: 20 time units (~28 periods) agrees with ``solve_ivp`` (DOP853, rtol 1e-10)
-#: to 1.6e-4 of its amplitude with the absorber and 1e-5 without
-#: (``tests/test_integrator.py``).
+#: up to dt = 0.02). At 5e-3 the midspan response of the default system
+#: over 20 time units (~28 periods) agrees with ``solve_ivp`` (DOP853,
+#: rtol 1e-10) to 2.3e-5 of its amplitude, and with a 1e-4-step run of this
+#: integrator to 4e-7 over 4 time units (``tests/test_integrator.py``).
 DEFAULT_DT = 5.0e-3
 
 #: Default initial wake perturbation (the beam and absorber start at rest).
