@@ -29,12 +29,13 @@ def test_modes_json_matches_library(capsys):
 
 
 def test_simulate_json_has_the_documented_fields(capsys):
-    out = run_json(capsys, "simulate", "--u", "1.2", "--absorber", "none", "--duration", "60",
+    out = run_json(capsys, "simulate", "--u", "0.5", "--absorber", "none", "--duration", "80",
                    "--set", "n_modes=4", "--json")  # fmt: skip
     assert {"amplitude", "frequency", "stroke", "rms"} <= out.keys()
     assert out["stroke"] == 0.0 and 0 < out["rms"] < out["amplitude"]
-    # locked in: the response follows the bare beam's first frequency, not the shedding
-    assert out["frequency"] == pytest.approx(SystemParams().omega_1, rel=0.2)
+    # below the lock-in band the beam follows the shedding frequency Omega_0s u
+    # (4.40), far from its own first frequency (8.79)
+    assert out["frequency"] == pytest.approx(SystemParams().Omega_0s * 0.5, rel=0.02)
 
 
 def test_cylinder_json_reports_amplitude_and_theory(capsys):
@@ -73,3 +74,14 @@ def test_console_entry_point_runs():
     out = subprocess.run([sys.executable, "-m", "vivenv", "modes", "--json", "--count", "2"],
                          capture_output=True, text=True, check=True)  # fmt: skip
     assert len(json.loads(out.stdout)["omega"]) == 2
+
+
+def test_optional_gamma_and_no_flow_and_divergence(capsys):
+    out = run_json(capsys, "modes", "--set", "gamma=0", "--count", "1", "--json")
+    assert len(out["omega"]) == 1
+    res = run_json(capsys, "compare", "--speeds", "0,1.2", "--duration", "40",
+                   "--set", "n_modes=3", "--json")  # fmt: skip
+    assert res["rows"][0]["arr_percent"] is None  # no flow, nothing moves: no ratio
+    assert res["rows"][1]["arr_percent"] is not None
+    assert main(["simulate", "--dt", "10"]) == 3
+    assert "simulation diverged" in capsys.readouterr().err

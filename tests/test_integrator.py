@@ -227,3 +227,18 @@ def test_full_rhs_leaves_the_block_cache_alone():
     sim.rhs(z, 1.0)
     sim.advance(z, 20, 1.0)
     assert np.array_equal(y, z)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(x0=np.zeros(3)), r"x0 must have shape \(56,\)|x0 must have shape"),
+        (dict(x0=np.full(86, np.nan)), r"x0 must be finite"),
+        (dict(sample_dt=0.0), r"sample_dt must be finite and > 0, got 0.0"),
+        (dict(sample_dt=0.0123), r"sample_dt must be a whole number of steps"),
+    ],
+)
+def test_simulate_validates_inputs(kwargs, message):
+    sim = Simulator(SystemParams())
+    with pytest.raises(ValueError, match=message):
+        sim.simulate(1.0, 1.0, **kwargs)

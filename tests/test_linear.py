@@ -395,3 +395,16 @@ def test_frequency_response_of_the_bare_mode_is_the_closed_form():
         (3 * np.pi) ** 4 - (1 + p.m_a) * w**2 + 1j * w * d
     )  # phi_3(1/2) = -sqrt 2
     np.testing.assert_allclose(H, expect, rtol=1e-12)
+
+
+def test_the_seed_absorber_displaces_the_lock_in_band():
+    """de Langre bands: bare beam (0.72, 1.63); the seed's TMD moves the first band down
+    and narrows it (0.61, 1.14) and opens a second one on its own mode (from 2.14)."""
+    speeds = np.linspace(0.3, 3.0, 271)
+    bare = lock_in_bands(SystemParams(absorber="none", n_wake=16), speeds)
+    tmd = lock_in_bands(SystemParams(n_wake=16), speeds)
+    assert bare[0][0] == pytest.approx(0.72, abs=0.02)
+    assert bare[0][1] == pytest.approx(1.63, abs=0.02)
+    assert tmd[0][0] < bare[0][0] and tmd[0][1] < bare[0][1]
+    assert tmd[0][1] - tmd[0][0] < bare[0][1] - bare[0][0]
+    assert tmd[1][0] == pytest.approx(2.14, abs=0.03)

@@ -28,9 +28,9 @@ def test_uniform_wake_projects_on_the_mean_of_the_modes():
     np.testing.assert_allclose(a.L[:, 0], mean_phi, atol=1e-8)
 
 
-def _lock_in_amplitude(**changes):
-    p = SystemParams(absorber="none", **changes)
-    tr = Simulator(p).simulate(150.0, 1.2).steady(0.4)
+def _lock_in_amplitude(absorber="none", u=1.2, **changes):
+    p = SystemParams(absorber=absorber, **changes)
+    tr = Simulator(p).simulate(150.0, u).steady(0.4)
     return np.max(np.abs(tr.midspan))
 
 
@@ -38,6 +38,14 @@ def test_amplitude_converges_in_n_modes():
     amps = {n: _lock_in_amplitude(n_modes=n) for n in (3, 5, 10, 14)}
     assert abs(amps[5] - amps[14]) / amps[14] < 1e-3
     assert abs(amps[10] - amps[14]) / amps[14] < 2e-4
+
+
+def test_amplitude_with_the_absorber_converges_in_n_modes():
+    """The point force of the absorber loads every odd mode: convergence is slower."""
+    amps = {n: _lock_in_amplitude("tmd", 0.9, n_modes=n) for n in (3, 10, 20, 30)}
+    errs = [abs(amps[n] - amps[30]) / amps[30] for n in (3, 10, 20)]
+    assert errs[0] > errs[1] > errs[2]
+    assert errs[1] < 1e-3
 
 
 def test_amplitude_converges_in_n_wake():

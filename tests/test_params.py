@@ -101,3 +101,28 @@ def test_tuned_preset_is_den_hartog():
     assert math.sqrt(p.k / p.beta) == pytest.approx(p.omega_1 / (1 + m), rel=1e-12)
     assert (p.k, p.c) == pytest.approx((dh.k, dh.c), rel=1e-12)
     assert p.replace(k=100.0, c=0.5) == SystemParams()
+
+
+def test_numpy_scalars_are_accepted_and_normalised():
+    import numpy as np
+
+    p = SystemParams(n_modes=np.int64(12), k=np.float32(10.0))
+    assert type(p.n_modes) is int and type(p.k) is float and p.n_modes == 12
+
+
+_PHYS = dict(E=1.0, I=1.0, A=1.0, rho=1.0, l=1.0, D=0.1, rho_f=1.0, eta_star=0.0, m=0.3, K=1.0,
+             C=0.0)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(St=-0.2), r"St must be > 0, got -0.2"),
+        (dict(C_D=-1.0), r"C_D must be >= 0, got -1.0"),
+        (dict(d=2.0), r"d must lie in \(0, l\) = \(0, 1.0\), got 2.0"),
+        (dict(mu=0.1), r"options may only be .*got \['mu'\]"),
+    ],
+)
+def test_from_physical_names_the_physical_input(change, message):
+    with pytest.raises(ValueError, match=message):
+        SystemParams.from_physical(**{**_PHYS, **change})

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .integrate import DEFAULT_DT, Simulator, dominant_frequency
+from .integrate import DEFAULT_DT, SimulationDiverged, Simulator, dominant_frequency
 from .params import SystemParams
 
 
@@ -25,6 +25,13 @@ def _coerce(cls: type, name: str, text: str) -> Any:
     if name not in fields:
         raise ValueError(f"unknown parameter {name!r}; choose from {sorted(fields)}")
     default = fields[name].default
+    if default is None:  # optional numbers (gamma): a number, or "none" for the default
+        if text.lower() == "none":
+            return None
+        try:
+            return float(text)
+        except ValueError:
+            raise ValueError(f"--set {name}={text!r}: not a number or 'none'") from None
     try:
         if isinstance(default, bool):
             return text.lower() in ("1", "true", "yes")
@@ -113,11 +120,13 @@ def cmd_compare(args: argparse.Namespace) -> None:
     for u in speeds:
         bare = run_simulation(p.replace(absorber="none"), float(u), args.duration, args.dt)
         tmd = run_simulation(p.replace(absorber="tmd"), float(u), args.duration, args.dt)
-        arr = 100.0 * (bare["amplitude"] - tmd["amplitude"]) / bare["amplitude"]
+        # no flow (u = 0) from the default start: nothing moves, no ratio
+        arr = (100.0 * (bare["amplitude"] - tmd["amplitude"]) / bare["amplitude"]
+               if bare["amplitude"] > 0 else None)  # fmt: skip
         rows.append({"u": float(u), "none": bare, "tmd": tmd, "arr_percent": arr})
     peak_bare = max(r["none"]["amplitude"] for r in rows)
     peak_tmd = max(r["tmd"]["amplitude"] for r in rows)
-    peak_arr = 100.0 * (peak_bare - peak_tmd) / peak_bare
+    peak_arr = 100.0 * (peak_bare - peak_tmd) / peak_bare if peak_bare > 0 else None
     res = {"rows": rows, "peak_none": peak_bare, "peak_tmd": peak_tmd, "peak_arr_percent": peak_arr}
     lines = [
         f"max |eta(1/2)| over the steady half of {args.duration:g} time units;"
@@ -125,9 +134,11 @@ def cmd_compare(args: argparse.Namespace) -> None:
         f"{'u':>6s} {'no absorber':>12s} {'TMD':>10s} {'ARR %':>8s}",
     ]
     lines += [f"{r['u']:6.3f} {r['none']['amplitude']:12.5f} {r['tmd']['amplitude']:10.5f} "
-              f"{r['arr_percent']:8.1f}" for r in rows]  # fmt: skip
-    lines.append(f"peak over the grid: {peak_bare:.5f} -> {peak_tmd:.5f} "
-                 f"(reduction of the peak {peak_arr:.1f} %)")  # fmt: skip
+              + (f"{r['arr_percent']:8.1f}" if r["arr_percent"] is not None else f"{'-':>8s}")
+              for r in rows]  # fmt: skip
+    if peak_arr is not None:
+        lines.append(f"peak over the grid: {peak_bare:.5f} -> {peak_tmd:.5f} "
+                     f"(reduction of the peak {peak_arr:.1f} %)")  # fmt: skip
     _emit(res, args.json, lines)
 
 
@@ -182,10 +193,10 @@ def build_parser() -> argparse.ArgumentParser:
         ("compare", cmd_compare, "with and without the absorber: amplitude reduction"),
     ):
         sp = sub.add_parser(name, help=helptext)
-        sp.add_argument("--u", type=float, default=1.0, help="flow speed (dimensionless)")
         sp.add_argument("--duration", type=float, default=200.0)
         sp.add_argument("--dt", type=float, default=DEFAULT_DT)
         if name == "simulate":
+            sp.add_argument("--u", type=float, default=1.0, help="flow speed (dimensionless)")
             sp.add_argument("--absorber", choices=("none", "tmd"))
         else:
             sp.add_argument("--speeds", default="0.6:1.5:10", help="START:STOP:COUNT or a list")
@@ -212,6 +223,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, TypeError) as exc:
         print(f"vivenv {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except SimulationDiverged as exc:
+        print(f"vivenv {args.command}: simulation diverged: {exc}", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -145,6 +145,11 @@ def simulate_cylinder(
     for name, value in (("ur", ur), ("duration", duration), ("dt", dt)):
         if not math.isfinite(value) or value <= 0:
             raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    if duration < 100 * sample_every * dt:
+        raise ValueError(
+            f"duration must cover at least {100 * sample_every * dt:g} time units "
+            f"(100 records) to measure the last 40 %, got {duration!r}"
+        )
     modal, P, L, D1, wq, sc = _arrays(p, ur)
     # layout [y | y' | zeta, zeta' | q | q']
     x = np.array([x0[0], x0[1], 0.0, 0.0, x0[2], x0[3]], dtype=float)

@@ -223,7 +223,11 @@ class Simulator:
         """
         if not math.isfinite(duration) or duration <= 0:
             raise ValueError(f"duration must be finite and > 0, got {duration!r}")
-        ratio = (sample_dt or 5 * self.dt) / self.dt
+        if sample_dt is None:
+            sample_dt = 5 * self.dt
+        if not math.isfinite(sample_dt) or sample_dt <= 0:
+            raise ValueError(f"sample_dt must be finite and > 0, got {sample_dt!r}")
+        ratio = sample_dt / self.dt
         every = max(1, int(round(ratio)))
         if abs(ratio - every) > 1e-6 * ratio:
             raise ValueError(
@@ -232,6 +236,11 @@ class Simulator:
         n_steps = int(round(duration / self.dt))
         n_rec = n_steps // every
         x = self.initial_state() if x0 is None else np.array(x0, dtype=float)
+        if x.shape != (self.n_state,):
+            raise ValueError(f"x0 must have shape ({self.n_state},), got {x.shape}")
+        if not np.all(np.isfinite(x)):
+            raise ValueError("x0 must be finite, got non-finite entries at "
+                             f"{np.flatnonzero(~np.isfinite(x)).tolist()}")  # fmt: skip
         rec = np.empty((n_rec + 1, self.n_state))
         rec[0] = x
         self.advance(x, n_rec * every, u, c, Fa, record=rec[1:], record_every=every)

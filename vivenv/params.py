@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 WAKE_MODELS = ("distributed", "uniform")
 NONLINEARITIES = ("local", "stretching", "none")
@@ -173,12 +176,16 @@ class SystemParams:
         **options
             Other ``SystemParams`` fields (``n_modes``, ``wake`` ...).
         """
-        inputs = dict(E=E, I=I, A=A, rho=rho, l=l, D=D, rho_f=rho_f, m=m)
+        inputs = dict(E=E, I=I, A=A, rho=rho, l=l, D=D, rho_f=rho_f, m=m, St=St)
         for name, value in inputs.items():
             _require_positive(name, value)
-        for name, value in dict(eta_star=eta_star, K=K, C=C, C_M=C_M).items():
+        nonneg = dict(eta_star=eta_star, K=K, C=C, C_D=C_D, C_L0=C_L0, lam=lam, A_w=A_w, C_M=C_M)
+        for name, value in nonneg.items():
             _require_nonnegative(name, value)
         d = 0.5 * l if d is None else d
+        if not 0.0 < _require_finite("d", d) < l:
+            raise ValueError(f"d must lie in (0, l) = (0, {l!r}), got {d!r}")
+        _check_options(options)
         T = l**2 * math.sqrt(rho * A / (E * I))
         mu = eta_star / (E * T)
         r = A * l**2 / I
@@ -221,6 +228,12 @@ class SystemParams:
         """
         _require_positive("l_over_D", l_over_D)
         _require_positive("mass_ratio", mass_ratio)
+        _require_positive("St", St)
+        for name, value in dict(mu=mu, C_D=C_D, C_L0=C_L0, lam=lam, A_w=A_w, C_M=C_M).items():
+            _require_nonnegative(name, value)
+        derived = {"r", "gamma", "c_L", "c_D", "Omega_0s", "delta_w", "m_a"} & set(fields)
+        if derived:
+            raise ValueError(f"from_ratios derives {sorted(derived)}; set them with replace()")
         r = 16.0 * l_over_D**2
         return cls(
             mu=mu,
@@ -273,8 +286,18 @@ def preset(name: str, **changes: Any) -> SystemParams:
 
 
 # ---------------------------------------------------------------- validation
+_OPTION_FIELDS = ("n_modes", "n_wake", "wake", "nonlinearity", "absorber")
+
+
+def _check_options(options: dict[str, Any]) -> None:
+    bad = set(options) - set(_OPTION_FIELDS)
+    if bad:
+        raise ValueError(
+            f"from_physical derives every group from the physical inputs; options may only "
+            f"be {_OPTION_FIELDS}, got {sorted(bad)}"
+        )
 def _require_finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name} must be a real number, got {value!r}")
     if not math.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value!r}")
@@ -303,10 +326,16 @@ def _validate(p: SystemParams) -> None:
         raise ValueError(f"xi_tmd must lie in (0, 1), got {p.xi_tmd!r}")
     for name in ("n_modes", "n_wake"):
         value = getattr(p, name)
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
             raise TypeError(f"{name} must be an int, got {value!r}")
         if value < 1:
             raise ValueError(f"{name} must be >= 1, got {value!r}")
+        object.__setattr__(p, name, int(value))
+    # numpy scalars become Python floats (JSON, hashing, repr stay plain)
+    for f in dataclasses.fields(p):
+        value = getattr(p, f.name)
+        if isinstance(value, numbers.Real) and not isinstance(value, (int, bool)):
+            object.__setattr__(p, f.name, float(value))
     for name, allowed in (
         ("wake", WAKE_MODELS),
         ("nonlinearity", NONLINEARITIES),
