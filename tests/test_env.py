@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+import re
 import subprocess
 import sys
 import warnings
@@ -68,6 +69,17 @@ def test_import_does_not_load_torch_or_sb3():
         "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_documented_full_observation_size_is_the_real_one():
+    doc = BeamTMDEnv.__doc__
+    m = re.search(r"\(6 \+ 2N \+ 2 \+ 2Nw entries: (\d+) by\s+default, N = (\d+) modes and "
+                  r"Nw = (\d+) wake points\)", doc)  # fmt: skip
+    assert m is not None
+    count, N, Nw = map(int, m.groups())
+    env = BeamTMDEnv(observation="full")
+    assert (N, Nw) == (env.sim.asm.n_modes, env.sim.asm.n_wake)
+    assert env.observation_space.shape == (count,) == (6 + 2 * N + 2 + 2 * Nw,)
 
 
 def test_docstring_examples_run():
@@ -212,6 +224,9 @@ def test_integration_step_divides_control_interval():
         ({"stroke_limit": 0}, ValueError, r"stroke_limit must be > 0, got 0"),
         ({"eta_ref": "big"}, TypeError, r"eta_ref must be a real number, got 'big'"),
         ({"warmup": -2.0}, ValueError, r"warmup must be >= 0, got -2.0"),
+        ({"failure_penalty": -1.0}, ValueError, r"failure_penalty must be >= 0, got -1.0"),
+        ({"control_dt": 1e6}, ValueError, r"control_dt must be <= 100.0 time units, got 1000000.0"),
+        ({"control_dt": 20.0, "dt": 1e-4}, ValueError, r"control_dt=20.0 takes 200000 integ"),
         ({"params": 3}, TypeError, r"params must be a SystemParams, a preset name or None, got 3"),
         ({"params": "nope"}, ValueError, r"unknown preset 'nope'"),
         ({"include_flow_speed": 1}, TypeError, r"include_flow_speed must be a bool, got 1"),
@@ -236,8 +251,10 @@ def test_bad_actions_raise_and_leave_the_state():
     x = env.state
     with pytest.raises(ValueError, match=r"action must be finite, got array\(\[nan\]"):
         env.step(np.array([np.nan], np.float32))
-    with pytest.raises(ValueError, match=r"action must be one number of shape \(1,\), got"):
+    with pytest.raises(ValueError, match=r"action must be an array of shape \(1,\), got array"):
         env.step(np.zeros(2))
+    with pytest.raises(TypeError, match=r"action must be an array of shape \(1,\), got None"):
+        env.step(None)
     np.testing.assert_array_equal(env.state, x)
     assert env.last_action == pytest.approx(0.2)
     assert env.step(0.1)[0][5] == pytest.approx(0.1)  # a bare number is accepted
@@ -289,6 +306,17 @@ def test_reset_options():
         env.set_flow_speed(-0.5)
 
 
+def test_warmup_is_rounded_up_to_whole_steps():
+    steps = [BeamTMDEnv(warmup=w).config.n_warmup for w in (0.0, 1e-4, 0.03, 25.0)]
+    assert steps == [0, 1, 3, 2000]  # dt = 0.0125: 0.03 is 2.4 steps; 25.0 not 2001
+    states = []
+    for w in (0.0, 1e-4):
+        env = BeamTMDEnv(warmup=w)
+        env.reset(seed=0)
+        states.append(env.state)
+    assert not np.array_equal(*states)  # a tiny warm-up still integrates one step
+
+
 def test_warmup_develops_the_vibration():
     env = BeamTMDEnv(absorber="none", flow_speed=1.2, warmup=30.0)
     obs, info = env.reset(seed=0)
@@ -305,6 +333,55 @@ def test_stroke_limit_terminates_and_time_limit_truncates():
     env.reset(seed=0)
     flags = [env.step(np.zeros(1, np.float32))[2:4] for _ in range(3)]
     assert flags == [(False, False), (False, False), (False, True)]
+
+
+def episode_return(env, policy, seed=0):
+    """Return, length and termination flag of one episode of ``policy(obs)``."""
+    obs, _ = env.reset(seed=seed)
+    total, k = 0.0, 0
+    while True:
+        obs, r, term, trunc, _ = env.step(policy(obs))
+        total, k = total + r, k + 1
+        if term or trunc:
+            return total, k, term
+
+
+def test_failing_on_purpose_does_not_pay():
+    def zero(obs):
+        return np.zeros(1, np.float32)
+
+    def pump(obs):  # push along the stroke rate: breaks the stroke limit within steps
+        return np.array([1.0 if obs[4] >= 0 else -1.0], np.float32)
+
+    returns = {}
+    for penalty in (None, 0.0):
+        env = gym.make(ENV_ID, control="active", stroke_limit=0.01, failure_penalty=penalty)
+        r_zero, k_zero, term_zero = episode_return(env, zero)
+        r_pump, k_pump, term_pump = episode_return(env, pump)
+        assert (k_zero, term_zero) == (1000, False) and term_pump and k_pump < 50
+        returns[penalty] = r_zero, r_pump, k_pump
+    r_zero, r_pump, k_pump = returns[None]
+    assert r_pump < r_zero  # the default penalty removes the incentive...
+    assert returns[0.0][1] > returns[0.0][0]  # ...which without it is real
+    assert r_pump == pytest.approx(returns[0.0][1] - 2.0 * (1000 - k_pump), rel=1e-12)
+
+
+def test_default_failure_penalty_counts_to_the_episode_length():
+    step = np.zeros(1, np.float32)
+
+    def first_reward(env):
+        env.reset(seed=0)
+        return env.step(step)[1]
+
+    kwargs = {"stroke_limit": 1e-7, "flow_speed": 1.2, "warmup": 10.0}
+    base = first_reward(BeamTMDEnv(failure_penalty=0.0, **kwargs))
+    assert first_reward(BeamTMDEnv(**kwargs)) == base - 2.0 * 999  # no spec: T = 1000
+    assert first_reward(BeamTMDEnv(failure_penalty=7.0, **kwargs)) == base - 7.0
+    gym.register("vivenv-test/Short-v0", entry_point="vivenv.env:BeamTMDEnv", max_episode_steps=50)
+    try:
+        assert first_reward(gym.make("vivenv-test/Short-v0", **kwargs)) == base - 2.0 * 49
+    finally:
+        del gym.registry["vivenv-test/Short-v0"]
 
 
 def test_divergence_terminates_with_rolled_back_state():
@@ -402,6 +479,31 @@ def test_ppo_smoke_on_random_flow_speed():
 
     env = RandomFlowSpeed(gym.make(ENV_ID, max_episode_steps=200), low=0.8, high=1.4)
     model = PPO("MlpPolicy", env, n_steps=512, batch_size=128, n_epochs=2, seed=0, device="cpu")
+    before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=2048)
-    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
-    assert env.action_space.contains(action.astype(np.float32))
+    after = list(model.policy.parameters())
+    assert all(
+        not np.array_equal(b.numpy(), a.detach().numpy())
+        for b, a in zip(before, after, strict=True)
+    )
+    # every finished 200-step episode reached the Monitor (10 of them in 2048 steps)
+    lengths = [ep["l"] for ep in model.ep_info_buffer]
+    assert lengths == [200] * 10
+
+
+def test_same_seed_same_rewards_in_a_fresh_process():
+    code = (
+        "import numpy as np, gymnasium as gym, vivenv\n"
+        "env = gym.make('vivenv/BeamTMD-v0', control='active', flow_speed=1.2)\n"
+        "env.reset(seed=123)\n"
+        "acts = np.random.default_rng(4).uniform(-1, 1, (50, 1)).astype(np.float32)\n"
+        "rewards = [float(env.step(a)[1]) for a in acts]\n"
+    )
+    here: dict = {}
+    exec(code, here)
+    out = subprocess.run(
+        [sys.executable, "-c", code + "print(repr(rewards))"],
+        check=True, capture_output=True, text=True,
+    ).stdout  # fmt: skip
+    assert out.strip() == repr(here["rewards"])  # repr: every digit of every float
+    assert len(set(here["rewards"])) == 50

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+from vivenv.env import BeamTMDEnv
 from vivenv.vector import BeamTMDVecEnv
 from vivenv.wrappers import RandomFlowSpeed
 
@@ -118,6 +119,24 @@ def test_stroke_limit_termination_in_batch():
     assert infos[0]["TimeLimit.truncated"] is False and "terminal_observation" in infos[0]
 
 
+def test_default_failure_penalty_counts_to_max_episode_steps():
+    kwargs = {"stroke_limit": 1e-7, "warmup": 10.0}
+    single = BeamTMDEnv(flow_speed=1.2, failure_penalty=0.0, **kwargs)
+    single.reset(seed=0)
+    r = single.step(np.zeros(1, np.float32))[1]
+    rewards = []
+    for penalty in (None, 0.0):
+        venv = BeamTMDVecEnv(2, seed=0, max_episode_steps=40, flow_speed=[1.2, 0.0],
+                             failure_penalty=penalty, **kwargs)  # fmt: skip
+        venv.reset()
+        _, rew, dones, _ = venv.step(np.zeros((2, 1), np.float32))
+        assert dones.tolist() == [True, False]
+        rewards.append(rew)
+    assert rewards[0][0] == np.float32(r - 2.0 * 39)  # 39 of the 40 steps not played
+    assert rewards[1][0] == np.float32(r)
+    assert rewards[0][1] == rewards[1][1]  # the copy that did not fail pays nothing
+
+
 def test_attribute_access_and_methods():
     venv = BeamTMDVecEnv(3, seed=0, flow_speed=[0.8, 1.0, 1.2])
     assert venv.get_attr("flow_speed") == [0.8, 1.0, 1.2]
@@ -150,13 +169,28 @@ def test_validation(args, kwargs, exc, match):
         BeamTMDVecEnv(*args, **kwargs)
 
 
-def test_bad_actions():
-    venv = BeamTMDVecEnv(2, seed=0)
+def test_bad_actions_leave_every_copy_untouched():
+    venv, twin = (BeamTMDVecEnv(3, seed=0, max_episode_steps=2) for _ in range(2))
     venv.reset()
-    with pytest.raises(ValueError, match=r"actions must have shape \(2, 1\)"):
-        venv.step(np.zeros(3))
-    with pytest.raises(ValueError, match=r"copies \[1\] got non-finite ones"):
-        venv.step(np.array([[0.0], [np.nan]]))
+    twin.reset()
+    venv.step(np.full((3, 1), 0.5, np.float32))
+    twin.step(np.full((3, 1), 0.5, np.float32))
+    X = venv._X.copy()
+    with pytest.raises(ValueError, match=r"actions must have shape \(3, 1\)"):
+        venv.step(np.zeros(4))
+    with pytest.raises(ValueError, match=r"actions must be finite; copy 1 got nan$"):
+        venv.step(np.array([[0.0], [np.nan], [0.1]]))
+    with pytest.raises(ValueError, match=r"copy 0 got inf \(non-finite copies: \[0, 2\]\)"):
+        venv.step(np.array([[np.inf], [0.0], [-np.inf]]))
+    np.testing.assert_array_equal(venv._X, X)  # no copy advanced
+    # and the episode goes on as if the bad batches never came (the same truncation step)
+    a = np.full((3, 1), -0.2, np.float32)
+    for (o1, r1, d1, _), (o2, r2, d2, _) in zip(
+        [venv.step(a) for _ in range(2)], [twin.step(a) for _ in range(2)], strict=True
+    ):
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
 
 
 def test_sb3_wrappers_pickle_and_images():
@@ -177,7 +211,15 @@ def test_sb3_wrappers_pickle_and_images():
 def test_ppo_smoke_on_batched_env():
     from stable_baselines3 import PPO
 
-    venv = VecMonitor(BeamTMDVecEnv(8, seed=0, flow_speed_range=(0.8, 1.4), max_episode_steps=200))
+    base = BeamTMDVecEnv(8, seed=0, flow_speed_range=(0.8, 1.4), max_episode_steps=200)
+    venv = VecNormalize(VecMonitor(base))
     model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=2, seed=0, device="cpu")
+    before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=4096)
-    assert model.num_timesteps >= 4096
+    after = list(model.policy.parameters())
+    assert all(
+        not np.array_equal(b.numpy(), a.detach().numpy())
+        for b, a in zip(before, after, strict=True)
+    )
+    # VecNormalize saw the observations: its running mean left its initial zeros
+    assert venv.obs_rms.count > 4096 and np.all(venv.obs_rms.mean != 0.0)

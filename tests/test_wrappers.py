@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 import pickle
+import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils import seeding
+from gymnasium.utils.env_checker import check_env
 from gymnasium.wrappers import FrameStackObservation, NormalizeObservation
 
 import vivenv  # noqa: F401  (registers the environment)
@@ -100,6 +102,19 @@ def test_flow_schedule_validation(kwargs, match):
         FlowSchedule(make(), **args)
 
 
+def test_flow_schedule_owns_the_flow_speed():
+    env = FlowSchedule(make(), start=0.8, stop=1.2, steps=4)
+    assert env.reset(seed=0, options={"flow_speed": 0.8})[1]["flow_speed"] == 0.8  # agrees
+    with pytest.raises(ValueError, match=r"options\['flow_speed'\]=1.3 conflicts with the Flow"):
+        env.reset(options={"flow_speed": 1.3})
+    with pytest.raises(ValueError, match=r"options\['flow_speed_range'\]=\(0.9, 1.1\) conflicts"):
+        env.reset(options={"flow_speed_range": (0.9, 1.1)})
+    with pytest.raises(ValueError, match=r"RandomFlowSpeed cannot wrap a FlowSchedule"):
+        RandomFlowSpeed(env, low=0.9, high=1.1)
+    with pytest.raises(ValueError, match=r"FlowSchedule cannot wrap a RandomFlowSpeed"):
+        FlowSchedule(SensorNoise(RandomFlowSpeed(make(), low=0.9, high=1.1), 0.1), 0.8, 1.2)
+
+
 def test_flow_schedule_without_time_limit_needs_a_length():
     with pytest.raises(ValueError, match="give duration or steps"):
         FlowSchedule(make().unwrapped, start=0.8, stop=1.2)
@@ -167,8 +182,36 @@ def test_actuator_lag_validation():
 
 
 # ---------------------------------------------------------------- composition
+WRAPS = {
+    "RandomFlowSpeed": lambda env: RandomFlowSpeed(env, low=0.8, high=1.4),
+    "RandomFlowSpeed-values": lambda env: RandomFlowSpeed(env, values=[0.9, 1.2]),
+    "FlowSchedule": lambda env: FlowSchedule(env, start=0.8, stop=1.2, steps=10, mode="steps"),
+    "SensorNoise": lambda env: SensorNoise(env, std=[0.1, 0.2, 0.0, 0.1, 0.1, 0.0]),
+    "ActuatorLag": lambda env: ActuatorLag(env, tau=0.1),
+}
+
+
+def first_steps(env, n=5):
+    obs = [env.reset(seed=3)[0]]
+    a = np.full(1, 0.4, np.float32)
+    return np.array(obs + [env.step(a)[0] for _ in range(n)])
+
+
+@pytest.mark.parametrize("name", WRAPS)
+def test_gymnasium_checker_passes_and_spec_rebuilds(name):
+    env = WRAPS[name](make())
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)  # rebuilds the env from env.spec for its render and close checks
+    expected = ("is different from the unwrapped", "A Box observation space m")
+    assert [str(w.message) for w in caught if not any(e in str(w.message) for e in expected)] == []
+    rebuilt = gym.make(env.spec)
+    assert type(rebuilt) is type(env) and rebuilt.spec == env.spec
+    np.testing.assert_array_equal(first_steps(rebuilt), first_steps(env))
+
+
 def test_composes_with_gymnasium_wrappers_and_pickles():
-    env = ActuatorLag(SensorNoise(RandomFlowSpeed(make(), low=0.9, high=1.3), std=0.05), tau=0.05)
+    env = ActuatorLag(SensorNoise(make(), std=0.05), tau=0.05)
     env = FlowSchedule(env, start=0.9, stop=1.3, steps=20)
     env = NormalizeObservation(FrameStackObservation(env, 4))
     obs, _ = env.reset(seed=0)
@@ -180,6 +223,8 @@ def test_composes_with_gymnasium_wrappers_and_pickles():
     clone = pickle.loads(pickle.dumps(env))
     a = np.full(1, 0.3, np.float32)
     np.testing.assert_array_equal(clone.step(a)[0], env.step(a)[0])
+    rebuilt = gym.make(env.spec)  # the whole stack, ours and gymnasium's
+    assert rebuilt.spec == env.spec and rebuilt.reset(seed=0)[0].shape == (4, 6)
 
 
 def test_no_attribute_forwarding():

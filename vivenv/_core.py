@@ -42,6 +42,16 @@ DEFAULT_CONTROL_DT = 0.025
 #: 6.6e-4 of its amplitude over 30 time units (2.6e-4 at ``DEFAULT_DT`` =
 #: 5e-3), far below the model's own uncertainty, for 2.5 times the speed.
 ENV_DT = 0.0125
+#: Limits on one control interval: ``control_dt`` in time units and the
+#: number of integration steps it takes (a larger interval is not a control
+#: problem any more, and one step would block for minutes).
+MAX_CONTROL_DT = 100.0
+MAX_SUB_STEPS = 100_000
+#: Episode length of the registered ``vivenv/BeamTMD-v0`` (its TimeLimit).
+DEFAULT_MAX_EPISODE_STEPS = 1000
+#: Default failure penalty per step not played: twice the per-step cost of
+#: the locked-in bare beam (about 1 with the default ``ETA_REF``).
+FAILURE_COST_PER_STEP = 2.0
 #: Range of the random initial wake amplitude (the beam starts at rest).
 WAKE_AMPLITUDE_RANGE = (0.05, 0.15)
 #: Scale of the wake variables in the "full" observation: the free van der
@@ -102,6 +112,8 @@ class EnvConfig:
 
     ``params.absorber`` already carries the ``absorber`` override; ``dt`` is
     the integration step actually used and ``n_sub = control_dt / dt``.
+    ``failure_penalty=None`` is the default penalty that grows with the steps
+    not played (``remaining_steps_penalty``).
     """
 
     params: SystemParams
@@ -119,11 +131,17 @@ class EnvConfig:
     dt: float
     n_sub: int
     warmup: float
-    failure_penalty: float
+    failure_penalty: float | None
 
     @property
     def tmd(self) -> bool:
         return self.params.absorber == "tmd"
+
+    @property
+    def n_warmup(self) -> int:
+        """Warm-up steps: ``warmup / dt`` rounded up (1e-9 tolerance), so >= ``warmup`` passes."""
+        ratio = self.warmup / self.dt
+        return max(0, math.ceil(ratio - _WHOLE_TOL * max(ratio, 1.0)))
 
 
 def _resolve_params(params: SystemParams | str | None, absorber: str) -> SystemParams:
@@ -174,7 +192,7 @@ def make_config(
     effort_weight: float = 0.1,
     dt: float | None = ENV_DT,
     warmup: float = 0.0,
-    failure_penalty: float = 0.0,
+    failure_penalty: float | None = None,
 ) -> EnvConfig:
     """Validate the environment's keyword arguments (ValueError / TypeError)."""
     p = _resolve_params(params, absorber)
@@ -189,7 +207,16 @@ def make_config(
     if stroke_limit is not None:
         stroke_limit = check_positive("stroke_limit", stroke_limit)
     control_dt = check_positive("control_dt", control_dt)
+    if control_dt > MAX_CONTROL_DT:
+        raise ValueError(f"control_dt must be <= {MAX_CONTROL_DT} time units, got {control_dt!r}")
     dt_used, n_sub = _resolve_dt(control_dt, dt)
+    if n_sub > MAX_SUB_STEPS:
+        raise ValueError(
+            f"control_dt={control_dt!r} takes {n_sub} integration steps of dt={dt_used!r}, "
+            f"more than {MAX_SUB_STEPS}; use a smaller control_dt or a larger dt"
+        )
+    if failure_penalty is not None:
+        failure_penalty = check_nonnegative("failure_penalty", failure_penalty)
     return EnvConfig(
         params=p,
         control=control,
@@ -206,7 +233,7 @@ def make_config(
         dt=dt_used,
         n_sub=n_sub,
         warmup=check_nonnegative("warmup", warmup),
-        failure_penalty=check_nonnegative("failure_penalty", failure_penalty),
+        failure_penalty=failure_penalty,
     )
 
 
@@ -259,8 +286,20 @@ def kernel_config(cfg: EnvConfig) -> np.ndarray:
     kc[KC_STROKE_LIMIT] = np.inf if cfg.stroke_limit is None else cfg.stroke_limit
     kc[KC_FULL] = 1.0 if cfg.observation == "full" else 0.0
     kc[KC_WITH_U] = 1.0 if cfg.include_flow_speed else 0.0
-    kc[KC_PENALTY] = cfg.failure_penalty
+    # The default penalty depends on the step count: the envs add it themselves.
+    kc[KC_PENALTY] = 0.0 if cfg.failure_penalty is None else cfg.failure_penalty
     return kc
+
+
+def remaining_steps_penalty(steps: int, max_episode_steps: int) -> float:
+    """The default failure penalty after ``steps`` steps of an episode.
+
+    ``FAILURE_COST_PER_STEP * (max_episode_steps - steps)``, at least 0: a
+    terminating step forfeits twice the bare beam's locked-in cost for every
+    step it leaves unplayed, so ending an episode early never pays against
+    continuing at up to twice that cost per step.
+    """
+    return FAILURE_COST_PER_STEP * max(int(max_episode_steps) - int(steps), 0)
 
 
 def action_to_damping(cfg: EnvConfig, a: float) -> float:

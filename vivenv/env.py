@@ -18,20 +18,12 @@ from ._core import (
     AX_POWER,
     AX_STROKE,
     DEFAULT_CONTROL_DT,
+    DEFAULT_MAX_EPISODE_STEPS,
     ENV_DT,
     ETA_REF,
     N_AUX,
     STATUS_BAD_ACTION,
     STATUS_STROKE,
-    check_nonnegative,
-    damping_to_action,
-    draw_reset,
-    initial_action,
-    kernel_config,
-    make_config,
-    observation_bounds,
-    observation_layout,
-    passive_controls,
 )
 from ._kernels import N_STATS
 from .integrate import Simulator
@@ -99,8 +91,9 @@ class BeamTMDEnv(gym.Env):
     (a) the exact ``f(x)`` at the interval end, with the damper force of the
     held control (an accelerometer reading). (b) 0 without absorber. (c) at
     reset: the passive ``params.c`` as an action (semi-active) or 0 (active).
-    (d) ``observation="full"`` only (6 + 2N + 2 + 2Nw entries: 60 by
-    default). (e) ``include_flow_speed=True`` only.
+    (d) ``observation="full"`` only (6 + 2N + 2 + 2Nw entries: 92 by
+    default, N = 10 modes and Nw = 32 wake points). (e)
+    ``include_flow_speed=True`` only.
 
     ## Rewards
 
@@ -109,16 +102,29 @@ class BeamTMDEnv(gym.Env):
     term only with ``control="active"`` and an absorber. ``eta_ref`` defaults
     to 0.0234, the rms midspan displacement of the locked-in bare beam (see
     ``vivenv._core.ETA_REF``), so the uncontrolled bare beam at the peak of
-    lock-in scores about -1 per step. A terminating step also pays
-    ``failure_penalty`` (default 0: with a negative per-step reward an agent
-    may otherwise learn to end episodes early).
+    lock-in scores about -1 per step.
+
+    A terminating step also pays a failure penalty: every reward is negative,
+    so without one, failing on purpose pays (a stroke limit broken at step 18
+    returns about -2 against -577 for ``a = 0``). The default
+    ``failure_penalty=None`` subtracts ``2 (T - k)`` at step ``k`` of ``T``:
+    twice a locked-in bare beam's per-step cost for every step not played, so
+    failing never pays against continuing at up to twice that cost. ``T`` is
+    ``self.spec.max_episode_steps``, else the registered id's, else 1000; a
+    ``max_episode_steps`` given to ``gym.make`` stays in its TimeLimit, unseen
+    (for another length pass a float, e.g. ``2.0 * T``: a fixed penalty).
 
     ## Starting State
 
     Beam and absorber at rest; every wake variable at ``q = A cos(phi)``,
     ``q' = -A Omega_0s u sin(phi)`` with ``A ~ U(0.05, 0.15)``,
     ``phi ~ U(0, 2 pi)`` drawn from ``self.np_random``; then ``warmup`` time
-    units are simulated with the passive damping ``params.c`` and no force.
+    units (rounded up to whole steps ``dt``) are simulated with the passive
+    damping ``params.c`` and no force. The default ``warmup=0`` starts from
+    rest: the vibration builds up over the first 150-350 steps (to 90 % at
+    u = 1; 15-35 % of an episode), a transient that is part of the default
+    task. For training use ``warmup=25.0`` (as ``agents`` evaluate), which
+    starts every episode from the developed vibration.
     ``reset(options=...)`` accepts ``flow_speed`` (set u), ``flow_speed_range``
     ``(low, high)`` or ``flow_speed_values`` (draw u from ``np_random`` before
     the state; used by ``vivenv.wrappers.RandomFlowSpeed``) and ``state`` (an
@@ -128,9 +134,11 @@ class BeamTMDEnv(gym.Env):
     ## Episode End
 
     Termination only on real failure, with ``info["termination_reason"]``:
-    ``"stroke_limit"`` (``|stroke|`` exceeded ``stroke_limit`` during the
-    interval) or ``"diverged"`` (the integration became non-finite; the state
-    is rolled back to the start of the interval). Truncation after
+    ``"stroke_limit"`` (``|stroke|`` exceeded ``stroke_limit``: checked at
+    every integration step, dt, i.e. at the ``control_dt / dt`` sub-step ends
+    of the interval, 2 by default; a peak between them goes unseen) or
+    ``"diverged"`` (the integration became non-finite; the state is rolled
+    back to the start of the interval). Truncation after
     ``max_episode_steps=1000`` steps (25 time units) by gymnasium's TimeLimit.
     ``info`` holds ``eta_mid``, ``damping`` (c applied), ``force`` (F
     applied), ``power`` (mean power dissipated by the damper over the
@@ -142,15 +150,16 @@ class BeamTMDEnv(gym.Env):
     All keyword-only: ``params`` (``SystemParams``, preset name or None),
     ``control`` ("semi-active" | "active"), ``absorber`` ("tmd" | "none",
     overrides ``params.absorber``), ``flow_speed`` (1.0), ``control_dt``
-    (0.025; a whole number of integration steps), ``observation`` ("sensors" |
-    "full"), ``include_flow_speed`` (False), ``c_min`` (0.05), ``c_max``
-    (5.0), ``F_max`` (0.5), ``stroke_limit`` (None), ``eta_ref`` (0.0234),
-    ``effort_weight`` (0.1), ``dt`` (integration step, ``ENV_DT`` = 0.0125:
-    two ETDRK4 steps per control interval, within 7e-4 of a fine reference
-    with a switching damper, see ``vivenv._core.ENV_DT``; ``control_dt`` must
-    be a whole number of it, else ValueError; None picks the largest step not
-    above ``ENV_DT`` that divides ``control_dt``),
-    ``warmup`` (0.0), ``failure_penalty`` (0.0), ``render_mode`` (None |
+    (0.025; a whole number of integration steps, at most 100 time units and
+    1e5 steps), ``observation`` ("sensors" | "full"), ``include_flow_speed``
+    (False), ``c_min`` (0.05), ``c_max`` (5.0), ``F_max`` (0.5),
+    ``stroke_limit`` (None), ``eta_ref`` (0.0234), ``effort_weight`` (0.1),
+    ``dt`` (integration step, ``ENV_DT`` = 0.0125: two ETDRK4 steps per
+    control interval, within 7e-4 of a fine reference with a switching
+    damper, see ``vivenv._core.ENV_DT``; ``control_dt`` must be a whole
+    number of it, else ValueError; None picks the largest step not above
+    ``ENV_DT`` that divides ``control_dt``), ``warmup`` (0.0),
+    ``failure_penalty`` (None, see Rewards), ``render_mode`` (None |
     "rgb_array": a 240 x 480 x 3 uint8 frame of the deflected beam, drawn
     ``exaggeration`` times its true displacement (factor printed in the
     frame, 3 by default), the absorber, ``u``, ``c`` or ``F`` and ``t`` |
@@ -193,10 +202,10 @@ class BeamTMDEnv(gym.Env):
         effort_weight: float = 0.1,
         dt: float | None = ENV_DT,
         warmup: float = 0.0,
-        failure_penalty: float = 0.0,
+        failure_penalty: float | None = None,
         render_mode: str | None = None,
     ) -> None:
-        cfg = make_config(
+        cfg = _core.make_config(
             params=params, control=control, absorber=absorber, flow_speed=flow_speed,
             control_dt=control_dt, observation=observation, include_flow_speed=include_flow_speed,
             c_min=c_min, c_max=c_max, F_max=F_max, stroke_limit=stroke_limit, eta_ref=eta_ref,
@@ -212,10 +221,10 @@ class BeamTMDEnv(gym.Env):
         self.control_dt = cfg.control_dt
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": 1.0 / cfg.control_dt}
-        names, scale = observation_layout(cfg, self.sim.asm)
+        names, scale = _core.observation_layout(cfg, self.sim.asm)
         self.obs_names: tuple[str, ...] = names
         self.obs_scale: np.ndarray = scale
-        low, high = observation_bounds(names)
+        low, high = _core.observation_bounds(names)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
         self._allocate()
@@ -230,7 +239,7 @@ class BeamTMDEnv(gym.Env):
         self._X = np.zeros((1, a.n_state))
         self._act = np.zeros(1)
         self._U = np.zeros(1)
-        self._kc = kernel_config(self.config)
+        self._kc = _core.kernel_config(self.config)
         self._ws = _batch.workspace(1, a.n_state, a.n_modes, a.D1.shape[0])
         self._status = np.zeros(1, dtype=np.int64)
         self._obs = np.zeros((1, len(self.obs_names)), dtype=np.float32)
@@ -253,7 +262,7 @@ class BeamTMDEnv(gym.Env):
 
     def damping_to_action(self, c: float) -> float:
         """Action giving damping ``c`` (clipped to [-1, 1])."""
-        return damping_to_action(self.config, c)
+        return _core.damping_to_action(self.config, c)
 
     def action_to_force(self, a: float) -> float:
         """Active force ``F = a F_max`` of action ``a`` (clipped to [-1, 1])."""
@@ -271,7 +280,7 @@ class BeamTMDEnv(gym.Env):
 
     def set_flow_speed(self, u: float) -> None:
         """Set ``u`` (>= 0) from the next step on; it persists across resets."""
-        self._set_u(check_nonnegative("flow_speed", u))
+        self._set_u(_core.check_nonnegative("flow_speed", u))
 
     def _set_u(self, u: float) -> None:
         self._u = float(u)
@@ -311,13 +320,13 @@ class BeamTMDEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         cfg = self.config
-        u, x0 = draw_reset(self.np_random, cfg, self.sim.asm, self._u, options)
+        u, x0 = _core.draw_reset(self.np_random, cfg, self.sim.asm, self._u, options)
         self._set_u(u)
         self._X[0] = x0
-        c, F = passive_controls(cfg)
+        c, F = _core.passive_controls(cfg)
         if cfg.warmup > 0.0:
-            self.sim.advance(self._X[0], round(cfg.warmup / cfg.dt), u, c=cfg.params.c, Fa=F)
-        self._act[0] = initial_action(cfg)
+            self.sim.advance(self._X[0], cfg.n_warmup, u, c=cfg.params.c, Fa=F)
+        self._act[0] = _core.initial_action(cfg)
         self._steps = 0
         _batch.measure_row(
             0, self._X, self._act[0], c, F, u, self._kc, *self._model, self._ws, self._aux,
@@ -330,10 +339,12 @@ class BeamTMDEnv(gym.Env):
         return self._obs[0].copy(), self._info(aux)
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        if action is None or isinstance(action, (str, bytes)):
+            raise TypeError(f"action must be an array of shape (1,), got {action!r}")
         try:
             self._act[:] = action
         except (TypeError, ValueError) as err:
-            raise ValueError(f"action must be one number of shape (1,), got {action!r}") from err
+            raise ValueError(f"action must be an array of shape (1,), got {action!r}") from err
         _batch.step_rows(*self._args)
         status = int(self._status[0])
         if status == STATUS_BAD_ACTION:
@@ -341,13 +352,24 @@ class BeamTMDEnv(gym.Env):
             raise ValueError(f"action must be finite, got {action!r}")
         self._steps += 1
         info = self._info(self._aux[0].tolist())
+        reward = float(self._rew[0])
         terminated = False
         if status:
             terminated = True
             info["termination_reason"] = "stroke_limit" if status == STATUS_STROKE else "diverged"
+            if self.config.failure_penalty is None:
+                reward -= _core.remaining_steps_penalty(self._steps, self._episode_steps())
         if self.render_mode == "human":
             self.render()
-        return self._obs[0].copy(), float(self._rew[0]), terminated, False, info
+        return self._obs[0].copy(), reward, terminated, False, info
+
+    def _episode_steps(self) -> int:
+        """Episode length ``T`` of the default failure penalty (see Rewards)."""
+        # gym.make (Gymnasium 1.x) sets a spec without max_episode_steps: ask the registry.
+        T = None if self.spec is None else self.spec.max_episode_steps
+        if T is None and self.spec is not None and self.spec.id in gym.registry:
+            T = gym.registry[self.spec.id].max_episode_steps
+        return DEFAULT_MAX_EPISODE_STEPS if T is None else int(T)
 
     def render(self) -> np.ndarray | None:
         """An ``(240, 480, 3)`` uint8 frame (``"rgb_array"``) or a window (``"human"``)."""

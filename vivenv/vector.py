@@ -33,7 +33,6 @@ from ._core import (
     AX_POWER,
     AX_STROKE,
     N_AUX,
-    STATUS_BAD_ACTION,
     STATUS_STROKE,
     check_flow_range,
     check_nonnegative,
@@ -71,7 +70,9 @@ class BeamTMDVecEnv(VecEnv):
         generator at each of its resets (as ``vivenv.wrappers.RandomFlowSpeed``).
     max_episode_steps : int
         Episode length: a copy is truncated (``info["TimeLimit.truncated"]``)
-        and reset after this many steps.
+        and reset after this many steps. The default failure penalty
+        (``failure_penalty=None``) counts the steps not played up to it:
+        a copy terminating at step ``k`` pays ``2 (max_episode_steps - k)``.
     parallel : bool
         Distribute the copies over numba threads (``prange``). Results are
         identical either way. Off by default: it pays only on idle cores
@@ -210,7 +211,7 @@ class BeamTMDVecEnv(VecEnv):
         self._X[i] = x0
         c, F = _core.passive_controls(cfg)
         if cfg.warmup > 0.0:
-            self.sim.advance(self._X[i], round(cfg.warmup / cfg.dt), u, c=cfg.params.c, Fa=F)
+            self.sim.advance(self._X[i], cfg.n_warmup, u, c=cfg.params.c, Fa=F)
         self._act[i] = _core.initial_action(cfg)
         self._steps[i] = 0
         _batch.measure_row(
@@ -229,18 +230,32 @@ class BeamTMDVecEnv(VecEnv):
         return self._obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
-        a = np.asarray(actions, dtype=np.float64)
+        """Check ``actions`` (shape ``(B, 1)`` or ``(B,)``, finite) and hold them.
+
+        Raises before anything is stored, so a bad batch leaves every copy as
+        it was (no copy is advanced without the others).
+        """
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"actions must be an array of shape ({self.num_envs}, 1), got {actions!r}"
+            ) from None
         if a.size != self.num_envs:
             raise ValueError(f"actions must have shape ({self.num_envs}, 1), got {a.shape}")
-        self._act[:] = a.reshape(self.num_envs)
+        a = a.reshape(self.num_envs)
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise ValueError(
+                f"actions must be finite; copy {int(bad[0])} got {float(a[bad[0]])!r}"
+                + (f" (non-finite copies: {bad.tolist()})" if bad.size > 1 else "")
+            )
+        self._act[:] = a
 
     def step_wait(self) -> VecEnvStepReturn:
         kernel = _batch.step_rows_parallel if self.parallel else _batch.step_rows
-        kernel(*self._args)
+        kernel(*self._args)  # step_async let only finite actions through
         status = self._status
-        if np.any(status == STATUS_BAD_ACTION):
-            bad = np.flatnonzero(status == STATUS_BAD_ACTION)
-            raise ValueError(f"actions must be finite; copies {bad.tolist()} got non-finite ones")
         self._steps += 1
         terminated = status != 0
         truncated = self._steps >= self.max_episode_steps
@@ -249,6 +264,11 @@ class BeamTMDVecEnv(VecEnv):
         infos = [self._info(i, rows[i]) for i in range(self.num_envs)]
         for info, trunc in zip(infos, (truncated & ~terminated).tolist(), strict=True):
             info["TimeLimit.truncated"] = trunc
+        if self.config.failure_penalty is None:
+            for i in np.flatnonzero(terminated):
+                self._rew[i] -= _core.remaining_steps_penalty(
+                    self._steps[i], self.max_episode_steps
+                )
         rewards = self._rew.astype(np.float32)
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = self._obs[i].copy()

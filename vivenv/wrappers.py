@@ -5,7 +5,9 @@ They reach the base environment only through Gymnasium 1.x means
 ``__init__`` (ValueError quoting the value) and draw random numbers from
 seeded generators, so ``reset(seed=...)`` makes a wrapped episode
 reproducible. They compose with gymnasium's own wrappers
-(``FrameStackObservation``, ``NormalizeObservation`` ...).
+(``FrameStackObservation``, ``NormalizeObservation`` ...) and, like them,
+record their constructor arguments (``gymnasium.utils.RecordConstructorArgs``),
+so ``env.spec`` describes the wrapped env and ``gym.make(env.spec)`` rebuilds it.
 """
 
 from __future__ import annotations
@@ -32,13 +34,23 @@ def _check_env(env: Any) -> None:
         raise TypeError(f"env must be a gymnasium.Env, got {env!r}")
 
 
-class RandomFlowSpeed(gym.Wrapper):
+def _find_wrapper(env: gym.Env, cls: type) -> gym.Env | None:
+    """The outermost wrapper of type ``cls`` in the chain of ``env``, or None."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, cls):
+            return env
+        env = env.env
+    return None
+
+
+class RandomFlowSpeed(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Draw the flow speed ``u`` afresh at every reset.
 
     ``u ~ U(low, high)`` or uniformly from ``values``, drawn from the base
     environment's ``np_random`` right after it is (re)seeded, so
     ``reset(seed=s)`` reproduces the draw. ``reset(options={"flow_speed": u})``
-    still fixes ``u`` (for evaluation).
+    still fixes ``u`` (for evaluation). It cannot be combined with a
+    ``FlowSchedule``, which owns ``u`` (ValueError, in either order).
 
     Parameters
     ----------
@@ -57,7 +69,12 @@ class RandomFlowSpeed(gym.Wrapper):
         high: float | None = None,
         values: Sequence[float] | None = None,
     ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, low=low, high=high, values=values)
         _check_env(env)
+        if _find_wrapper(env, FlowSchedule) is not None:
+            raise ValueError(
+                f"RandomFlowSpeed cannot wrap a FlowSchedule (the schedule sets u), got env={env}"
+            )
         if values is not None:
             if low is not None or high is not None:
                 raise ValueError(
@@ -87,7 +104,7 @@ class RandomFlowSpeed(gym.Wrapper):
         return self.env.reset(seed=seed, options=opts)
 
 
-class FlowSchedule(gym.Wrapper):
+class FlowSchedule(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Sweep the flow speed within an episode, to watch lock-in and hysteresis.
 
     The episode starts (and warms up) at ``start``; step ``k`` (0-based) is
@@ -101,6 +118,11 @@ class FlowSchedule(gym.Wrapper):
     ``start > stop`` sweeps down. ``n`` is ``steps``, or ``duration /
     control_dt`` rounded, or (neither given) the TimeLimit's
     ``max_episode_steps``.
+
+    The schedule owns the flow speed: ``reset`` raises ValueError if
+    ``options`` asks for another one (a ``flow_speed`` other than ``start``,
+    a ``flow_speed_range`` or ``flow_speed_values``), and a
+    ``RandomFlowSpeed`` inside or outside it is refused at construction.
 
     Parameters
     ----------
@@ -126,7 +148,14 @@ class FlowSchedule(gym.Wrapper):
         mode: str = "ramp",
         levels: int = 5,
     ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, start=start, stop=stop, duration=duration, steps=steps, mode=mode, levels=levels
+        )
         _check_env(env)
+        if _find_wrapper(env, RandomFlowSpeed) is not None:
+            raise ValueError(
+                f"FlowSchedule cannot wrap a RandomFlowSpeed (the schedule sets u), got env={env}"
+            )
         self.start = check_nonnegative("start", start)
         self.stop = check_nonnegative("stop", stop)
         if mode not in SCHEDULE_MODES:
@@ -167,8 +196,21 @@ class FlowSchedule(gym.Wrapper):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
+        opts = dict(options or {})
+        u = opts.get("flow_speed")
+        if u is not None and u != self.start:
+            raise ValueError(
+                f"options['flow_speed']={u!r} conflicts with the FlowSchedule, which starts "
+                f"at start={self.start!r}"
+            )
+        for key in ("flow_speed_range", "flow_speed_values"):
+            if opts.get(key) is not None:
+                raise ValueError(
+                    f"options[{key!r}]={opts[key]!r} conflicts with the FlowSchedule, which "
+                    "sets the flow speed itself"
+                )
         self._k = 0
-        opts = {**(options or {}), "flow_speed": self.start}
+        opts["flow_speed"] = self.start
         return self.env.reset(seed=seed, options=opts)
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
@@ -177,7 +219,7 @@ class FlowSchedule(gym.Wrapper):
         return self.env.step(action)
 
 
-class SensorNoise(gym.ObservationWrapper):
+class SensorNoise(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Add Gaussian noise to the measured observation entries.
 
     ``obs + std * N(0, 1)`` on every entry except those named in
@@ -195,6 +237,7 @@ class SensorNoise(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env, std: float | Sequence[float]) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, std=std)
         _check_env(env)
         super().__init__(env)
         shape = self.observation_space.shape
@@ -227,7 +270,7 @@ class SensorNoise(gym.ObservationWrapper):
         return observation + self.std * noise
 
 
-class ActuatorLag(gym.ActionWrapper):
+class ActuatorLag(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
     """First-order lag between the commanded and the applied action.
 
     A real variable damper (or actuator) responds in finite time. With the
@@ -246,6 +289,7 @@ class ActuatorLag(gym.ActionWrapper):
     """
 
     def __init__(self, env: gym.Env, tau: float) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, tau=tau)
         _check_env(env)
         self.tau = check_nonnegative("tau", tau)
         super().__init__(env)
