@@ -49,6 +49,10 @@ class EnvInfo:
         Active force bound: action +-1 gives force +-``F_max``.
     omega_1 : float
         First natural frequency of the bare beam in fluid.
+    control : str
+        "semi-active" (the action sets ``c``) or "active" (the action sets ``F``).
+    control_dt : float
+        Control interval (dimensionless time).
     """
 
     obs_names: tuple[str, ...]
@@ -57,6 +61,8 @@ class EnvInfo:
     c_max: float
     F_max: float
     omega_1: float
+    control: str
+    control_dt: float
 
     def index(self, name: str) -> int:
         if name not in self.obs_names:
@@ -85,6 +91,8 @@ def env_info(env: Any) -> EnvInfo:
         c_max=float(cfg.c_max),
         F_max=float(cfg.F_max),
         omega_1=float(cfg.params.omega_1),
+        control=str(cfg.control),
+        control_dt=float(cfg.control_dt),
     )
 
 

@@ -12,7 +12,11 @@ Per controller and speed: peak and RMS midspan amplitude over the steady
 part, maximum absorber stroke, damper energy, and the amplitude reduction
 ratio (the seed's Eq. 28, ``ARR = (A0 - A) / A0 * 100``) against the bare
 beam and against the best constant-c passive TMD. The headline figure is
-``mean_rms``, the RMS amplitude averaged over the grid.
+``mean_rms``, the RMS amplitude averaged over the grid; beside it
+``worst_rms`` (the largest per-speed RMS) and ``n_worse_than_none`` (speeds
+where the controller leaves more RMS amplitude than no absorber), since a
+good average can hide a speed made worse. A controller with a failed episode
+(stroke limit, divergence) scores ``inf`` at that speed and on average.
 
 Protocol (defaults): every episode starts from rest with a random wake
 perturbation, runs a passive warm-up of 25 time units with the device's own
@@ -38,7 +42,7 @@ import numpy as np
 
 from .policy import PolicyController
 from .registry import CLASSICAL, NEEDS_TUNING, make_controller
-from .rollout import DEFAULT_SPEEDS, EvalSettings, mean_rms, parse_speeds, rollout
+from .rollout import DEFAULT_SPEEDS, EvalSettings, mean_rms, parse_speeds, rollout, worst_rms
 from .tuning import DEFAULT_CACHE, load_or_optimise, tuned_device
 
 POLICY_DIR = Path(__file__).with_name("policies")
@@ -102,8 +106,11 @@ def summarise(results: dict[str, list[dict[str, Any]]], info: dict[str, Any]) ->
             row["arr_rms_vs_best_passive"] = arr(rb["rms"], row["rms"])
             row["arr_peak_vs_best_passive"] = arr(rb["peak"], row["peak"])
         m = mean_rms(rows)
+        worse = sum(r["rms"] > r0["rms"] for r, r0 in zip(rows, none, strict=True))
         out[name] = {
             "mean_rms": m,
+            "worst_rms": worst_rms(rows),
+            "n_worse_than_none": int(worse),
             "mean_peak": float(np.mean([r["peak"] for r in rows])),
             "arr_vs_none": arr(mean_rms(none), m),
             "arr_vs_best_passive": arr(mean_rms(best), m),
@@ -160,17 +167,20 @@ def print_table(report: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title="mean over the flow-speed grid (steady part)")
-    for col in ("controller", "mean RMS", "mean peak", "ARR vs none %", "ARR vs best passive %",
-                "max stroke", "damper energy"):  # fmt: skip
+    t = Table(title="over the flow-speed grid (steady part); inf: an episode failed")
+    for col in ("controller", "mean RMS", "worst RMS", "speeds worse than none", "mean peak",
+                "ARR vs none %", "ARR vs best passive %", "max stroke", "damper energy",
+                "failed"):  # fmt: skip
         if col == "controller":
             t.add_column(col, no_wrap=True)
         else:
             t.add_column(col, justify="right")
     for name, e in report["controllers"].items():
-        t.add_row(name, f"{e['mean_rms']:.5f}", f"{e['mean_peak']:.5f}", f"{e['arr_vs_none']:.1f}",
+        worse = f"{e['n_worse_than_none']}/{len(e['rows'])}"
+        t.add_row(name, f"{e['mean_rms']:.5f}", f"{e['worst_rms']:.5f}", worse,
+                  f"{e['mean_peak']:.5f}", f"{e['arr_vs_none']:.1f}",
                   f"{e['arr_vs_best_passive']:.1f}", f"{e['max_stroke']:.4f}",
-                  f"{e['mean_energy']:.3g}")  # fmt: skip
+                  f"{e['mean_energy']:.3g}", f"{e['failed']}")  # fmt: skip
     console = Console()
     if not console.is_terminal:  # a log file: do not squeeze the table into 80 columns
         console = Console(width=160)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +47,16 @@ def plot_report(report: dict[str, Any], path: Path) -> Path:
         ax.grid(True, which="both", alpha=0.3)
     fig.legend(loc="lower center", ncol=6, fontsize=8, frameon=False)
     names = list(entries)
-    ax_bar.barh(names, [entries[n]["mean_rms"] for n in names], color=colors)
+    # A failed controller's mean is inf: no bar, a label instead (log axes skip inf points).
+    means = [entries[n]["mean_rms"] for n in names]
+    finite = [m for m in means if math.isfinite(m)]
+    ax_bar.barh(names, [m if math.isfinite(m) else 0.0 for m in means], color=colors)
+    for i, m in enumerate(means):
+        if not math.isfinite(m):
+            ax_bar.text(0.0, i, f" failed ({entries[names[i]].get('failed', '?')} episodes)",
+                        va="center", fontsize=7)  # fmt: skip
+    if finite:
+        ax_bar.set_xlim(0.0, 1.05 * max(finite))
     ax_bar.invert_yaxis()
     ax_bar.set_xlabel("mean RMS over the grid")
     ax_bar.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))

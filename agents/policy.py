@@ -4,13 +4,16 @@ A run directory holds::
 
     model.zip          the SB3 model (final, or the best one when copied)
     vecnormalize.pkl   the VecNormalize statistics it was trained with
-    config.yaml        the resolved configuration (``agents.train``)
-    command.txt        the exact command line
+    config.yaml        the resolved configuration (``agents.train``), with the
+                       environment it implies (``env_spec``)
+    command.txt        the command that reproduces it, run from the repository root
     seed.txt           the seed
+    versions.json      git commit and package versions it was trained with
 """
 
 from __future__ import annotations
 
+import math
 import pickle
 from pathlib import Path
 from typing import Any
@@ -26,6 +29,9 @@ VECNORM_FILE = "vecnormalize.pkl"
 CONFIG_FILE = "config.yaml"
 COMMAND_FILE = "command.txt"
 SEED_FILE = "seed.txt"
+VERSIONS_FILE = "versions.json"
+#: Config entry recording the environment a policy acts on (``env_spec``).
+ENV_SPEC_KEY = "env_spec"
 
 
 def algorithms() -> dict[str, type]:
@@ -53,6 +59,65 @@ def env_kwargs_from_config(cfg: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
+def env_spec(env: Any) -> dict[str, Any]:
+    """What a policy relies on in ``env`` (a ``BeamTMDEnv`` or an SB3 ``VecEnv``).
+
+    Observation names (their order and meaning), control mode, control
+    interval and action ranges: a policy trained on one of these is wrong on
+    another even if the observation shape agrees.
+    """
+    from .controllers import env_info
+
+    info = env_info(env)
+    return {
+        "obs_names": list(info.obs_names),
+        "control": info.control,
+        "control_dt": info.control_dt,
+        "c_min": info.c_min,
+        "c_max": info.c_max,
+        "F_max": info.F_max,
+    }
+
+
+def env_spec_from_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The ``env_spec`` of a run: recorded in its config, else derived from ``env_kwargs``.
+
+    Runs older than the ``env_spec`` entry get it from today's environment
+    defaults, which is right as long as those did not change since training.
+    """
+    if cfg.get(ENV_SPEC_KEY):
+        return dict(cfg[ENV_SPEC_KEY])
+    from vivenv.env import BeamTMDEnv
+
+    drop = {"warmup", "flow_speed", "render_mode"}
+    kwargs = {k: v for k, v in env_kwargs_from_config(cfg).items() if k not in drop}
+    env = BeamTMDEnv(**kwargs)
+    try:
+        return env_spec(env)
+    finally:
+        env.close()
+
+
+def spec_mismatches(expected: dict[str, Any], actual: dict[str, Any]) -> list[str]:
+    """Human-readable differences between two ``env_spec`` (empty if they agree).
+
+    The damping range counts only for semi-active control, the force bound
+    only for active control.
+    """
+    ranges = ("c_min", "c_max") if expected["control"] == "semi-active" else ("F_max",)
+    keys = ("obs_names", "control", "control_dt", *ranges)
+    return [f"{k}: env has {actual[k]!r}, the run was trained with {expected[k]!r}"
+            for k in keys if not _same(actual[k], expected[k])]  # fmt: skip
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(a, b, rel_tol=1e-9)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return list(a) == list(b)  # YAML gives lists where the env has tuples
+    return a == b
+
+
 def read_config(run_dir: Path | str) -> dict[str, Any]:
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
@@ -72,10 +137,21 @@ class PolicyController:
     env_kwargs : dict
         Environment overrides from the run's config (the device it was trained on).
     name : str
+    env_spec : dict, optional
+        The environment the policy was trained on (``env_spec``); ``bind``
+        rejects an environment that differs. None checks only the shape.
     """
 
-    def __init__(self, model: Any, vecnorm: Any, env_kwargs: dict[str, Any], name: str) -> None:
+    def __init__(
+        self,
+        model: Any,
+        vecnorm: Any,
+        env_kwargs: dict[str, Any],
+        name: str,
+        env_spec: dict[str, Any] | None = None,
+    ) -> None:
         self.model, self.vecnorm, self.name = model, vecnorm, name
+        self.env_spec = env_spec
         # Evaluation decides warm-up and flow speeds; keep only the device and sensors.
         drop = {"warmup", "flow_speed", "render_mode"}
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in drop}
@@ -100,15 +176,25 @@ class PolicyController:
             with open(run_dir / VECNORM_FILE, "rb") as fh:
                 vecnorm = pickle.load(fh)
         default_name = run_dir.name if cfg_dir == run_dir else f"{cfg_dir.name}/{run_dir.name}"
-        return cls(model, vecnorm, env_kwargs_from_config(cfg), name or default_name)
+        return cls(model, vecnorm, env_kwargs_from_config(cfg), name or default_name,
+                   env_spec_from_config(cfg))  # fmt: skip
 
     def bind(self, env: Any) -> PolicyController:
+        """Check that ``env`` is the environment the policy was trained on; returns ``self``.
+
+        Raises ValueError naming the mismatch: observation count, names,
+        control mode, control interval or action range (``c`` or ``F``).
+        """
         n_env = int(np.prod(env.observation_space.shape))
         n_model = int(np.prod(self.model.observation_space.shape))
         if n_env != n_model:
             raise ValueError(
                 f"{self.name}: policy expects {n_model} observations, the env gives {n_env}"
             )
+        if self.env_spec is not None:
+            problems = spec_mismatches(self.env_spec, env_spec(env))
+            if problems:
+                raise ValueError(f"{self.name}: env does not match the run: " + "; ".join(problems))
         return self
 
     def predict(

@@ -141,7 +141,11 @@ def rollout(
         One row per speed: ``u``, ``rms`` (mean over episodes), ``rms_std``,
         ``peak``, ``stroke`` (max |stroke|), ``energy`` (damper energy over
         the steady part), ``power`` (its mean rate), ``failed`` (episodes
-        that terminated early; their metrics cover the steps before).
+        that terminated on a failure: stroke limit or divergence). A speed
+        with a failed episode has ``rms = peak = inf`` (and ``rms_std`` NaN):
+        the amplitude before the failure would flatter a diverging controller,
+        so ``mean_rms`` of such a controller is inf too. ``stroke``,
+        ``energy`` and ``power`` cover the steps before the failure.
     """
     from vivenv.vector import BeamTMDVecEnv
 
@@ -161,8 +165,8 @@ def rollout(
             obs, _, dones, infos = venv.step(np.asarray(action, np.float32).reshape(-1, 1))
             steady[:] = step >= settings.skip
             acc.add(infos, steady)
-            early = dones & (step < settings.n_steps - 1)
-            acc.alive &= ~early
+            # A failure is a termination (also on the last step), not the time limit.
+            acc.alive &= np.array(["termination_reason" not in i for i in infos])
             if progress is not None:
                 progress(1)
         dt = _control_dt(venv)
@@ -180,12 +184,13 @@ def _rows(settings: EvalSettings, acc: _Accumulator, dt: float) -> list[dict[str
     rows = []
     for i, u in enumerate(settings.speeds):
         s = slice(i * e, (i + 1) * e)
+        ok = bool(acc.alive[s].all())
         rows.append(
             {
                 "u": u,
-                "rms": float(rms[s].mean()),
-                "rms_std": float(rms[s].std()),
-                "peak": float(acc.peak[s].mean()),
+                "rms": float(rms[s].mean()) if ok else math.inf,
+                "rms_std": float(rms[s].std()) if ok else math.nan,
+                "peak": float(acc.peak[s].mean()) if ok else math.inf,
                 "stroke": float(acc.stroke[s].max()),
                 "energy": float(energy[s].mean()),
                 "power": float(power[s].mean()),
@@ -196,5 +201,10 @@ def _rows(settings: EvalSettings, acc: _Accumulator, dt: float) -> list[dict[str
 
 
 def mean_rms(rows: Sequence[dict[str, Any]]) -> float:
-    """The headline figure: RMS midspan amplitude averaged over the grid."""
+    """The headline figure: RMS midspan amplitude averaged over the grid (inf if any failed)."""
     return float(np.mean([r["rms"] for r in rows]))
+
+
+def worst_rms(rows: Sequence[dict[str, Any]]) -> float:
+    """The largest per-speed RMS midspan amplitude over the grid (inf if any failed)."""
+    return float(max(r["rms"] for r in rows))

@@ -7,11 +7,19 @@ Examples
     python -m agents.train --algo ppo --seed 0
     python -m agents.train --algo sac --total-timesteps 50000 -p learning_rate=1e-3
     python -m agents.train --from-run agents/policies/ppo-semi-active   # reproduce a run
+    python -m agents.train --from-run agents/policies/ppo-semi-active --seed 1  # vary it
 
 Hyperparameters live in ``agents/configs/<algo>.yaml``, keyed by environment
 id with a ``default`` entry (the env entry is merged over it). Every run
 directory receives the model, the VecNormalize statistics, the resolved
-config, the command line and the seed (see ``agents.policy``).
+config, the command that reproduces it (from the repository root), the seed
+and the software versions (see ``agents.policy``). An existing non-empty run
+directory is refused unless ``--force``.
+
+``--from-run`` starts from the resolved config of a run; ``--seed``,
+``--total-timesteps``, ``--n-envs``, ``-p`` and ``-s`` apply on top of it
+(the new ``command.txt`` records them), while ``--algo``, ``--env-id``,
+``--config-dir`` and ``-s device=...`` are refused: the run fixes them.
 """
 
 from __future__ import annotations
@@ -30,33 +38,39 @@ import yaml
 from vivenv import SystemParams
 
 from .policy import (
-    COMMAND_FILE,
-    CONFIG_FILE,
+    ENV_SPEC_KEY,
     MODEL_FILE,
-    SEED_FILE,
     VECNORM_FILE,
     activation,
     algorithms,
     env_kwargs_from_config,
+    env_spec_from_config,
     read_config,
 )
+from .rundir import prepare_run_dir, repo_path, repo_relative, write_run_files
 from .tuning import tuned_device
 
 CONFIG_DIR = Path(__file__).with_name("configs")
+DEFAULT_ALGO = "ppo"
 DEFAULT_ENV_ID = "vivenv/BeamTMD-v0"
+DEFAULT_RUN_ROOT = Path("runs")
 DEVICES = {"den-hartog": tuned_device, "seed": lambda: SystemParams()}
+#: Config keys with an option of their own (``-s key=...`` would be overwritten).
+OWN_OPTIONS = {"algo": "--algo", "env_id": "--env-id", "seed": "--seed"}
 
 
 @dataclass
 class TrainArgs:
     """Command-line arguments of ``agents.train``."""
 
-    algo: str = "ppo"
-    """SB3 algorithm: ppo, sac or td3."""
-    env_id: str = DEFAULT_ENV_ID
-    """Key of the hyperparameter entry in the YAML file."""
-    seed: int = 0
-    """Seeds numpy, torch, the environments and the run name."""
+    algo: str | None = None
+    """SB3 algorithm: ppo (default), sac or td3. Not with ``from_run``."""
+    env_id: str | None = None
+    """Key of the hyperparameter entry in the YAML file (default ``DEFAULT_ENV_ID``).
+    Not with ``from_run``."""
+    seed: int | None = None
+    """Seeds numpy, torch, the environments and the run name (default 0, or the
+    seed of ``from_run``)."""
     total_timesteps: int | None = None
     """Overrides the config's total_timesteps."""
     n_envs: int | None = None
@@ -66,16 +80,19 @@ class TrainArgs:
     settings: list[str] = field(default_factory=list)
     """Overrides ``dotted.key=value`` of the config itself (e.g. ``reward=amplitude``,
     ``env_kwargs.warmup=5``)."""
-    config_dir: Path = CONFIG_DIR
-    """Folder of the per-algorithm YAML files."""
-    run_root: Path = Path("runs")
+    config_dir: Path | None = None
+    """Folder of the per-algorithm YAML files (default ``agents/configs``). Not with
+    ``from_run``."""
+    run_root: Path = DEFAULT_RUN_ROOT
     """Parent folder of run directories."""
     run_name: str | None = None
-    """Run directory name (default ``<algo>_<env>_s<seed>``)."""
+    """Run directory name (default ``<algo>_<env>_s<seed>``, or ``<run>_rerun``)."""
     from_run: Path | None = None
-    """Re-run the resolved config of this run directory."""
+    """Start from the resolved config of this run directory (overrides apply on top)."""
     progress_bar: bool = True
     """Show a progress bar."""
+    force: bool = False
+    """Write into an existing non-empty run directory, replacing a previous run's outputs."""
 
 
 def deep_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
@@ -112,25 +129,25 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def resolve(args: TrainArgs) -> dict[str, Any]:
-    """The complete, self-contained configuration of a run."""
-    if args.from_run is not None:
-        cfg = read_config(args.from_run)
-        return cfg
-    cfg = load_config(args.algo, args.env_id, args.config_dir)
-    for dotted, value in parse_overrides(args.settings).items():
-        *path, last = dotted.split(".")
-        node = cfg
-        for key in path:
-            node = node.setdefault(key, {})
-            if not isinstance(node, dict):
-                raise ValueError(f"config key {dotted!r}: {key!r} is not a section")
-        node[last] = value
-    cfg["hyperparams"] = deep_merge(cfg.get("hyperparams") or {}, parse_overrides(args.hyperparams))
-    cfg.update(algo=args.algo, env_id=args.env_id, seed=args.seed)
-    if args.total_timesteps is not None:
-        cfg["total_timesteps"] = args.total_timesteps
-    if args.n_envs is not None:
-        cfg["n_envs"] = args.n_envs
+    """The complete, self-contained configuration of a run.
+
+    Raises ValueError for options that would be ignored: ``-s`` of a key
+    with its own option, and with ``from_run`` the ones the run fixes.
+    """
+    settings = parse_overrides(args.settings)
+    for key, option in OWN_OPTIONS.items():
+        if key in settings:
+            raise ValueError(f"set {key!r} with {option}, not with -s {key}=...")
+    cfg = _from_run(args, settings) if args.from_run is not None else _fresh(args, settings)
+    cfg[ENV_SPEC_KEY] = env_spec_from_config({**cfg, ENV_SPEC_KEY: None})
+    return cfg
+
+
+def _fresh(args: TrainArgs, settings: dict[str, Any]) -> dict[str, Any]:
+    algo, env_id = args.algo or DEFAULT_ALGO, args.env_id or DEFAULT_ENV_ID
+    cfg = load_config(algo, env_id, args.config_dir or CONFIG_DIR)
+    _apply_overrides(cfg, args, settings)
+    cfg.update(algo=algo, env_id=env_id, seed=0 if args.seed is None else args.seed)
     device = cfg.pop("device", "den-hartog")
     if device not in DEVICES:
         raise ValueError(f"device must be one of {sorted(DEVICES)}, got {device!r}")
@@ -139,6 +156,43 @@ def resolve(args: TrainArgs) -> dict[str, Any]:
     cfg["env_kwargs"] = env_kwargs
     cfg["device"] = device
     return cfg
+
+
+def _from_run(args: TrainArgs, settings: dict[str, Any]) -> dict[str, Any]:
+    fixed = {"--algo": args.algo, "--env-id": args.env_id, "--config-dir": args.config_dir}
+    given = [option for option, value in fixed.items() if value is not None]
+    if given:
+        raise ValueError(f"--from-run takes the algorithm, env id and config from the run; "
+                         f"drop {', '.join(given)}")  # fmt: skip
+    if "device" in settings:
+        raise ValueError("with --from-run the device is resolved already: "
+                         "set env_kwargs.params.<field>=... instead of -s device=...")  # fmt: skip
+    cfg = read_config(args.from_run)
+    cfg.pop(ENV_SPEC_KEY, None)  # recomputed: the overrides may change it
+    _apply_overrides(cfg, args, settings)
+    if args.seed is not None:
+        cfg["seed"] = args.seed
+    env_kwargs = cfg.get("env_kwargs") or {}
+    if isinstance(env_kwargs.get("params"), dict):  # validate overridden fields
+        env_kwargs["params"] = SystemParams(**env_kwargs["params"]).to_dict()
+    return cfg
+
+
+def _apply_overrides(cfg: dict[str, Any], args: TrainArgs, settings: dict[str, Any]) -> None:
+    """``-s``, ``-p``, ``--total-timesteps`` and ``--n-envs``, in place."""
+    for dotted, value in settings.items():
+        *path, last = dotted.split(".")
+        node = cfg
+        for key in path:
+            node = node.setdefault(key, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"config key {dotted!r}: {key!r} is not a section")
+        node[last] = value
+    cfg["hyperparams"] = deep_merge(cfg.get("hyperparams") or {}, parse_overrides(args.hyperparams))
+    if args.total_timesteps is not None:
+        cfg["total_timesteps"] = args.total_timesteps
+    if args.n_envs is not None:
+        cfg["n_envs"] = args.n_envs
 
 
 def _linear(start: float) -> Any:
@@ -271,13 +325,38 @@ def _norm_kwargs(cfg: dict[str, Any], reward: bool = True) -> dict[str, Any]:
     return norm
 
 
-def write_run_files(run_dir: Path, cfg: dict[str, Any], argv: list[str]) -> None:
-    """Config, command line and seed: enough to reproduce the run."""
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / CONFIG_FILE).write_text(yaml.safe_dump(cfg, sort_keys=False))
-    cmd = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "agents.train", *argv])
-    (run_dir / COMMAND_FILE).write_text(cmd + "\n")
-    (run_dir / SEED_FILE).write_text(f"{cfg['seed']}\n")
+def command_line(args: TrainArgs, run_name: str) -> str:
+    """The command that reproduces the run from the repository root.
+
+    Built from the parsed options, not copied from ``sys.argv``: no
+    interpreter path, paths relative to the repository, and a run root
+    outside it (e.g. a temporary folder) left to the default.
+    """
+    parts = ["python", "-m", "agents.train"]
+    if args.from_run is not None:
+        parts += ["--from-run", repo_path(args.from_run)]
+    else:
+        parts += ["--algo", args.algo or DEFAULT_ALGO]
+        if args.env_id not in (None, DEFAULT_ENV_ID):
+            parts += ["--env-id", str(args.env_id)]
+        if args.config_dir is not None and Path(args.config_dir).resolve() != CONFIG_DIR.resolve():
+            parts += ["--config-dir", repo_path(args.config_dir)]
+    if args.seed is not None or args.from_run is None:
+        parts += ["--seed", str(args.seed or 0)]
+    for option, value in (("--total-timesteps", args.total_timesteps), ("--n-envs", args.n_envs)):
+        if value is not None:
+            parts += [option, str(value)]
+    if args.hyperparams:
+        parts += ["-p", *args.hyperparams]
+    if args.settings:
+        parts += ["-s", *args.settings]
+    root = repo_relative(args.run_root)
+    if root is not None and root != DEFAULT_RUN_ROOT.as_posix():
+        parts += ["--run-root", root]
+    parts += ["--run-name", run_name]
+    if not args.progress_bar:
+        parts.append("--no-progress")
+    return shlex.join(parts)
 
 
 def train(cfg: dict[str, Any], run_dir: Path, progress_bar: bool = True) -> Path:
@@ -308,34 +387,38 @@ def train(cfg: dict[str, Any], run_dir: Path, progress_bar: bool = True) -> Path
 
 def parse_args(argv: list[str] | None = None) -> TrainArgs:
     p = argparse.ArgumentParser(prog="vivenv-train", description=__doc__.split("\n")[0])
-    p.add_argument("--algo", default="ppo", choices=sorted(("ppo", "sac", "td3")))
-    p.add_argument("--env-id", default=DEFAULT_ENV_ID)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--algo", choices=sorted(("ppo", "sac", "td3")),
+                   help=f"default {DEFAULT_ALGO}")  # fmt: skip
+    p.add_argument("--env-id", help=f"default {DEFAULT_ENV_ID}")
+    p.add_argument("--seed", type=int, help="default 0, or the seed of --from-run")
     p.add_argument("--total-timesteps", type=int)
     p.add_argument("--n-envs", type=int)
     p.add_argument("-p", "--hyperparams", nargs="*", default=[], metavar="KEY=VALUE",
                    help="algorithm arguments")  # fmt: skip
     p.add_argument("-s", "--set", dest="settings", nargs="*", default=[],
                    metavar="DOTTED.KEY=VALUE", help="config entries")  # fmt: skip
-    p.add_argument("--config-dir", type=Path, default=CONFIG_DIR)
-    p.add_argument("--run-root", type=Path, default=Path("runs"))
+    p.add_argument("--config-dir", type=Path, help="default agents/configs")
+    p.add_argument("--run-root", type=Path, default=DEFAULT_RUN_ROOT)
     p.add_argument("--run-name")
-    p.add_argument("--from-run", type=Path, help="reproduce the run in this directory")
+    p.add_argument("--from-run", type=Path, help="start from the config of this run directory "
+                   "(overrides apply on top)")  # fmt: skip
     p.add_argument("--no-progress", dest="progress_bar", action="store_false")
+    p.add_argument("--force", action="store_true",
+                   help="write into an existing non-empty run directory")  # fmt: skip
     return TrainArgs(**vars(p.parse_args(argv)))
 
 
 def main(argv: list[str] | None = None) -> Path:
     """Entry point of ``vivenv-train`` / ``python -m agents.train``."""
-    argv = sys.argv[1:] if argv is None else list(argv)
-    args = parse_args(argv)
+    args = parse_args(sys.argv[1:] if argv is None else list(argv))
     cfg = resolve(args)
     env_short = str(cfg["env_id"]).split("/")[-1]
     name = args.run_name or f"{cfg['algo']}_{env_short}_s{cfg['seed']}"
     if args.from_run is not None and args.run_name is None:
         name = f"{Path(args.from_run).name}_rerun"
     run_dir = args.run_root / name
-    write_run_files(run_dir, cfg, argv)
+    prepare_run_dir(run_dir, args.force)
+    write_run_files(run_dir, cfg, command_line(args, name))
     train(cfg, run_dir, progress_bar=args.progress_bar)
     print(f"run directory: {run_dir}")
     return run_dir

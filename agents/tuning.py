@@ -1,9 +1,10 @@
 """Absorber designs: Den Hartog's closed forms and numerically tuned baselines.
 
 The numerical optimum depends on the evaluation (grid, episodes, warm-up,
-environment defaults, model parameters), so it is cached in a small JSON
-(``agents/tuned_baselines.json``) together with everything it was computed
-for, and recomputed when any of that differs.
+environment defaults, model parameters) and on the physics code, so it is
+cached in a small JSON (``agents/tuned_baselines.json``) together with
+everything it was computed for, including a hash of the physics sources
+(``PHYSICS_SOURCES``), and recomputed when any of that differs.
 
 Devices. The seed's absorber (``beta = 0.3, k = 100``) is tuned to
 ``sqrt(k / beta) = 18.3``, twice the beam's first frequency (8.79), so it
@@ -16,6 +17,7 @@ controllers therefore drive the Den Hartog-tuned absorber (same mass,
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import json
 import math
@@ -35,8 +37,12 @@ from .rollout import EvalSettings, mean_rms, rollout
 DEFAULT_CACHE = Path(__file__).with_name("tuned_baselines.json")
 #: Settings remembered in the cache (the oldest are dropped first).
 MAX_CACHE_ENTRIES = 8
-#: Bump when the tuning procedure changes, to invalidate cached results.
-TUNING_VERSION = 1
+#: Bump when the tuning procedure or the scoring (``agents.rollout``) changes, to
+#: invalidate cached results. 2: failed episodes score inf.
+TUNING_VERSION = 2
+#: The ``vivenv`` modules whose code decides the dynamics and the environment step;
+#: their bytes are hashed into the cache key (other files may change freely).
+PHYSICS_SOURCES = ("_kernels.py", "model.py", "params.py", "_core.py", "_batch.py", "tmd.py")
 #: log-space search intervals (natural log) and scan points per scalar search.
 #: The upper damping bound keeps the absorber's relative-motion decay rate
 #: ``c (1/beta + 2/(1 + m_a))`` within the explicit stability range of the
@@ -157,10 +163,29 @@ def _physics(params: SystemParams) -> dict[str, Any]:
     return out
 
 
+def physics_hash(root: Path | str | None = None, names: tuple[str, ...] = PHYSICS_SOURCES) -> str:
+    """SHA-256 of the physics sources ``names`` in the folder ``root`` (default: ``vivenv``'s).
+
+    File contents only (not mtimes or paths), with CRLF and CR line ends read
+    as LF, so a checkout on any machine gives the same hash.
+    """
+    if root is None:
+        import vivenv
+
+        root = Path(vivenv.__file__).parent
+    h = hashlib.sha256()
+    for name in names:
+        data = (Path(root) / name).read_bytes().replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+        for part in (name.encode(), b"\0", str(len(data)).encode(), b"\0", data):
+            h.update(part)
+    return h.hexdigest()
+
+
 def cache_key(settings: EvalSettings, base: SystemParams | None = None) -> dict[str, Any]:
     """Everything the tuned values depend on (JSON round-tripped, so comparable)."""
     key = {
         "version": TUNING_VERSION,
+        "physics_sha256": physics_hash(),
         "settings": settings.to_dict(),
         "params": _physics(base or SystemParams()),
         "env_defaults": _env_defaults(),
@@ -186,8 +211,11 @@ def load_or_optimise(
         return done
     log(f"tuning baselines for these settings ({cache} lacks them); this takes a few minutes")
     values = optimise_baselines(settings, base, log=log, done=done)
-    # Forget the oldest other settings, but never the default evaluation's.
-    others = [e for e in entries if e.get("key") != key]
+    # Forget entries of other code (they cannot be hit again) and the oldest other
+    # settings, but never the default evaluation's.
+    code = ("version", "physics_sha256")
+    others = [e for e in entries if e.get("key") != key
+              and all(e.get("key", {}).get(c) == key[c] for c in code)]  # fmt: skip
     default = cache_key(EvalSettings(), base)
     keep = [e for e in others if e.get("key") == default]
     rest = [e for e in others if e.get("key") != default]

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
+import shlex
+from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from agents import evaluate, registry, tuning
 from agents.controllers import Groundhook, VelocityFeedback, damping_to_action, env_info
-from agents.rollout import EvalSettings, mean_rms, parse_speeds, rollout
-from vivenv import SystemParams, tmd
+from agents.rollout import EvalSettings, _Accumulator, _rows, mean_rms, parse_speeds, rollout
+from vivenv import SystemParams, linear, tmd
 from vivenv.env import BeamTMDEnv
 
 DEVICE = tmd.tuned_device()
@@ -33,25 +37,58 @@ def env() -> BeamTMDEnv:
     return BeamTMDEnv(params=DEVICE)
 
 
+def phys_row(env: BeamTMDEnv, **values: float) -> np.ndarray:
+    """Physical sensor values (others 0), shape (n_obs,)."""
+    row = np.zeros(len(env.obs_names))
+    for name, v in values.items():
+        row[env.obs_names.index(name)] = v
+    return row
+
+
 def phys_obs(env: BeamTMDEnv, **values: float) -> np.ndarray:
     """An observation holding the given physical sensor values (others 0)."""
-    obs = np.zeros(len(env.obs_names))
-    for name, v in values.items():
-        obs[env.obs_names.index(name)] = v
-    return obs / env.obs_scale
+    return phys_row(env, **values) / env.obs_scale
 
 
 # --------------------------------------------------------------- Den Hartog
-def test_den_hartog_equals_closed_forms() -> None:
+def test_den_hartog_tuning_agrees_with_the_galerkin_model() -> None:
+    # Independent of the closed forms: the first frequency of the bare beam and
+    # of the beam with the absorber locked (rigid mass at midspan) give omega_1
+    # and the mass ratio, hence the tuned frequency omega_1 / (1 + m).
     p = SystemParams()
     dh = tmd.den_hartog(p)
-    m = 2 * p.beta / (1 + p.m_a)
-    w1 = math.pi**2 / math.sqrt(1 + p.m_a)
-    assert dh.mass_ratio == pytest.approx(m, rel=1e-12)
-    assert dh.freq_ratio == pytest.approx(1 / (1 + m), rel=1e-12)
-    assert dh.zeta == pytest.approx(math.sqrt(3 * m / (8 * (1 + m) ** 3)), rel=1e-12)
-    assert dh.k == pytest.approx(p.beta * (w1 / (1 + m)) ** 2, rel=1e-12)
-    assert dh.c == pytest.approx(2 * dh.zeta * p.beta * w1, rel=1e-12)
+    w1 = linear.natural_frequencies(p.replace(absorber="none"), 1)[0]
+    w_locked = linear.natural_frequencies(DEVICE.replace(k=1e7), 1)[0]
+    m = (w1 / w_locked) ** 2 - 1  # other modes lower the locked frequency slightly
+    assert dh.omega_1 == pytest.approx(w1, rel=1e-9)
+    assert dh.mass_ratio == pytest.approx(m, rel=5e-3)
+    assert math.sqrt(DEVICE.k / DEVICE.beta) == pytest.approx(w1 / (1 + m), rel=2e-3)
+
+
+def _fixed_points(params: SystemParams) -> list[float]:
+    """Heights of the two frequencies where |H| does not depend on the absorber damping."""
+    w1 = params.omega_1
+
+    def gap(w: float) -> float:
+        h0, h_inf = (abs(linear.frequency_response(params, np.array([w]), c=c)[0])
+                     for c in (0.0, 1e5))  # fmt: skip
+        return h0 - h_inf
+
+    grid = np.linspace(0.5 * w1, 1.3 * w1, 161)
+    signs = np.sign([gap(w) for w in grid])
+    roots = [brentq(gap, grid[i], grid[i + 1]) for i in np.flatnonzero(np.diff(signs))]
+    assert len(roots) == 2
+    return [abs(linear.frequency_response(params, np.array([w]), c=0.0)[0]) for w in roots]
+
+
+def test_den_hartog_device_has_equal_fixed_points_in_the_beam_model() -> None:
+    # Den Hartog's frequency ratio makes the two fixed points of the receptance
+    # equally high; the beam model (all modes, light structural damping) keeps
+    # that to within 1%, while a 5% stiffer spring splits them by ~10%.
+    lo, hi = _fixed_points(DEVICE)
+    assert lo == pytest.approx(hi, rel=1e-2)
+    lo, hi = _fixed_points(DEVICE.replace(k=1.05 * DEVICE.k))
+    assert abs(lo - hi) > 0.05 * hi
 
 
 def _receptance(w: np.ndarray, mu: float, f: float, c: float) -> np.ndarray:
@@ -96,6 +133,32 @@ def test_on_off_groundhook_switches_on_sign(env: BeamTMDEnv, signal: str, sensor
     assert c == pytest.approx([cfg.c_max, cfg.c_min, cfg.c_max])
     single, state = law.predict(aiding)
     assert single.shape == (1,) and state is None
+
+
+def test_hybrid_groundhook_blends_velocity_and_displacement(env: BeamTMDEnv) -> None:
+    # Angle 0 is the velocity law, 90 deg the displacement law; in between the
+    # switching signal cos(a) eta' + sin(a) omega_1 eta changes sign at
+    # tan(a) = -eta' / (omega_1 eta).
+    rng = np.random.default_rng(0)
+    w1 = env.config.params.omega_1
+    phys = np.stack([phys_row(env, eta=e, eta_dot=v, stroke_rate=r)
+                     for e, v, r in rng.normal(0.0, 0.01, (64, 3))])  # fmt: skip
+
+    def damping(signal: str, angle: float = 45.0) -> np.ndarray:
+        return Groundhook(signal, False, DEVICE, angle=angle).bind(env).damping(phys)
+
+    velocity, displacement = damping("velocity"), damping("displacement")
+    assert np.any(velocity != displacement)  # the observations tell the laws apart
+    assert np.array_equal(damping("hybrid", 0.0), velocity)
+    assert np.array_equal(damping("hybrid", 90.0), displacement)
+    # eta' = 0.01, omega_1 eta = -0.01 / tan(30 deg), the absorber moving down
+    # relative to the beam: the signal is positive below 30 deg, negative above.
+    one = phys_row(env, eta=-0.01 / math.tan(math.radians(30.0)) / w1, eta_dot=0.01,
+                   stroke_rate=-0.02)[None]  # fmt: skip
+    cfg = env.config
+    for angle, c in ((0.0, cfg.c_max), (29.0, cfg.c_max), (31.0, cfg.c_min), (90.0, cfg.c_min)):
+        law = Groundhook("hybrid", False, DEVICE, angle=angle).bind(env)
+        assert law.damping(one)[0] == c, angle
 
 
 def test_continuous_groundhook_gives_the_ideal_force_within_range(env: BeamTMDEnv) -> None:
@@ -179,6 +242,41 @@ def test_passive_rollout_matches_direct_simulation() -> None:
     assert rows[0]["energy"] > 0 and rows[0]["failed"] == 0
 
 
+def test_a_failed_episode_makes_its_speed_and_the_mean_inf() -> None:
+    acc = _Accumulator(4)  # two speeds x two episodes
+    acc.sumsq[:], acc.count[:], acc.peak[:] = 4e-6, 1.0, 3e-3
+    acc.alive[3] = False
+    s = EvalSettings(speeds=(0.8, 1.3), episodes=2, n_steps=10, skip=0)
+    rows = _rows(s, acc, dt=0.025)
+    assert rows[0]["rms"] == pytest.approx(2e-3) and rows[0]["failed"] == 0
+    assert rows[1]["rms"] == rows[1]["peak"] == math.inf and rows[1]["failed"] == 1
+    assert mean_rms(rows) == math.inf
+
+
+def test_a_controller_forced_to_fail_reports_inf(tmp_path, capsys) -> None:
+    # A stroke limit far below the absorber's stroke ends every episode early;
+    # the RMS before the failure must not count as a score.
+    failing = dataclasses.replace(TINY, env_kwargs={"stroke_limit": 1e-4})
+    results = {
+        "none": rollout(registry.make_controller("none"), TINY),
+        "best-passive": rollout(registry.make_controller("best-passive", FAKE_TUNED), TINY),
+        "den-hartog": rollout(registry.make_controller("den-hartog"), failing),
+    }
+    info = {name: {"name": name, "law": "passive"} for name in results}
+    report = {"controllers": evaluate.summarise(results, info)}
+    bad, ok = report["controllers"]["den-hartog"], report["controllers"]["best-passive"]
+    assert [r["failed"] for r in bad["rows"]] == [1, 1]
+    assert all(r["rms"] == math.inf for r in bad["rows"])
+    assert bad["mean_rms"] == bad["worst_rms"] == math.inf and bad["failed"] == 2
+    assert bad["n_worse_than_none"] == 2 and math.isfinite(ok["mean_rms"])
+    evaluate.write_outputs(report, tmp_path)  # JSON and the plot cope with inf
+    saved = json.loads((tmp_path / "results.json").read_text())["controllers"]
+    assert saved["den-hartog"]["mean_rms"] == math.inf
+    evaluate.print_table(report)
+    line = next(x for x in capsys.readouterr().out.splitlines() if "den-hartog" in x)
+    assert "inf" in line and "2/2" in line
+
+
 # ------------------------------------------------------------------ tuning
 def test_search_finds_a_scalar_minimum() -> None:
     x, f = tuning._search(lambda c: (math.log(c) - math.log(3.0)) ** 2, *tuning.LOG_C_RANGE)
@@ -207,6 +305,52 @@ def test_tuning_cache_reuses_and_recomputes(tmp_path, monkeypatch) -> None:
     assert [e["key"]["settings"]["speeds"] for e in stored] == [[0.8, 1.3], [0.9]]
 
 
+def test_physics_hash_follows_the_physics_sources_only(tmp_path) -> None:
+    import vivenv
+
+    src = Path(vivenv.__file__).parent
+    for name in (*tuning.PHYSICS_SOURCES, "sweep.py"):
+        (tmp_path / name).write_bytes((src / name).read_bytes())
+    h = tuning.physics_hash(tmp_path)
+    assert h == tuning.physics_hash(src) == tuning.cache_key(TINY)["physics_sha256"]
+    (tmp_path / "sweep.py").write_text("# not physics\n")
+    assert tuning.physics_hash(tmp_path) == h
+    model = tmp_path / "model.py"
+    text = model.read_bytes()
+    model.write_bytes(text.replace(b"\n", b"\r\n"))  # a Windows checkout
+    assert tuning.physics_hash(tmp_path) == h
+    model.write_bytes(text + b"\n# changed\n")
+    assert tuning.physics_hash(tmp_path) != h
+
+
+def test_a_physics_change_retunes(tmp_path, monkeypatch) -> None:
+    calls = []
+
+    def fake(settings, base=None, log=print, done=None):
+        calls.append(done)
+        return {name: {"c": 1.0} for name in tuning.TUNERS}
+
+    monkeypatch.setattr(tuning, "optimise_baselines", fake)
+    quiet = {"cache": tmp_path / "tuned.json", "log": lambda s: None}
+    tuning.load_or_optimise(TINY, **quiet)
+    tuning.load_or_optimise(TINY, **quiet)
+    monkeypatch.setattr(tuning, "physics_hash", lambda: "0" * 64)
+    tuning.load_or_optimise(TINY, **quiet)
+    assert calls == [{}, {}]  # once per physics, nothing reused from the stale entry
+    assert len(json.loads((tmp_path / "tuned.json").read_text())["entries"]) == 1  # stale dropped
+
+
+def test_committed_tuning_cache_matches_the_default_evaluation() -> None:
+    # A clean checkout must not spend minutes re-tuning: the committed cache holds
+    # the default evaluation of the current physics. Fails after a physics change
+    # until `python -m agents.evaluate` has rewritten agents/tuned_baselines.json.
+    entries = json.loads(tuning.DEFAULT_CACHE.read_text())["entries"]
+    key = tuning.cache_key(EvalSettings())
+    entry = next((e for e in entries if e["key"] == key), None)
+    assert entry is not None, "agents/tuned_baselines.json is stale: run python -m agents.evaluate"
+    assert set(tuning.TUNERS) <= set(entry["values"])
+
+
 def test_tuning_fills_in_only_missing_entries(monkeypatch) -> None:
     seen = []
     monkeypatch.setattr(
@@ -218,7 +362,7 @@ def test_tuning_fills_in_only_missing_entries(monkeypatch) -> None:
 
 
 # ---------------------------------------------------------------- evaluate
-def test_evaluate_two_speed_grid(tmp_path, monkeypatch) -> None:
+def test_evaluate_two_speed_grid(tmp_path, monkeypatch, capsys) -> None:
     monkeypatch.setattr(tuning, "optimise_baselines", lambda *a, **k: FAKE_TUNED)
     monkeypatch.setattr(tuning, "TUNERS", dict.fromkeys(FAKE_TUNED))
     out = tmp_path / "res"
@@ -233,6 +377,13 @@ def test_evaluate_two_speed_grid(tmp_path, monkeypatch) -> None:
     none = saved["controllers"]["none"]
     assert len(none["rows"]) == 2 and none["mean_rms"] == pytest.approx(mean_rms(none["rows"]))
     assert none["arr_vs_none"] == 0.0
+    assert none["worst_rms"] == max(r["rms"] for r in none["rows"])
+    assert none["n_worse_than_none"] == 0
+    gh = saved["controllers"]["groundhook-velocity"]
+    assert gh["n_worse_than_none"] == sum(
+        r["rms"] > r0["rms"] for r, r0 in zip(gh["rows"], none["rows"], strict=True)
+    )
+    assert "worst RMS" in capsys.readouterr().out
     assert saved["controllers"]["best-passive"]["arr_vs_best_passive"] == 0.0
     row = saved["controllers"]["groundhook-velocity"]["rows"][1]
     assert row["arr_peak_vs_none"] == pytest.approx(
@@ -259,7 +410,7 @@ def test_config_loading_and_overrides(tmp_path) -> None:
 
 
 def test_tiny_training_run_saves_reloads_and_evaluates(tmp_path) -> None:
-    from agents import policy, train
+    from agents import policy, rundir, train
 
     argv = ["--algo", "ppo", "--seed", "3", "--total-timesteps", "256", "--n-envs", "2",
             "-p", "n_steps=64", "batch_size=64", "n_epochs=1", "-s", "max_episode_steps=100",
@@ -273,9 +424,20 @@ def test_tiny_training_run_saves_reloads_and_evaluates(tmp_path) -> None:
     assert list((run_dir / "tb").iterdir())
     assert registry.make_controller(str(run_dir / "best")).name == "tiny/best"
     assert (run_dir / "seed.txt").read_text().strip() == "3"
-    assert "--total-timesteps 256" in (run_dir / "command.txt").read_text()
     cfg = policy.read_config(run_dir)
     assert train.resolve(train.TrainArgs(from_run=run_dir)) == cfg
+    # command.txt: repo-relative and re-runnable (the tmp run root is left out).
+    command = (run_dir / "command.txt").read_text().strip()
+    assert command.startswith("python -m agents.train --algo ppo --seed 3 --total-timesteps 256")
+    assert str(tmp_path) not in command and "--run-name tiny" in command
+    assert train.resolve(train.parse_args(shlex.split(command)[3:])) == cfg
+    versions = json.loads((run_dir / "versions.json").read_text())
+    assert set(rundir.VERSIONED) | {"python", "git_commit"} <= set(versions)
+    assert versions["numpy"] == np.__version__
+    assert versions["git_commit"] is None or len(versions["git_commit"]) == 40
+    with pytest.raises(FileExistsError, match="not empty; choose another --run-name or pass"):
+        train.main(argv)
+    assert cfg["env_spec"]["obs_names"] == list(NAMES) and cfg["env_spec"]["c_max"] == 5.0
     assert cfg["env_kwargs"]["params"]["k"] == pytest.approx(DEVICE.k)
     ctrl = registry.make_controller(str(run_dir))
     assert ctrl.env_kwargs["params"] == DEVICE and "warmup" not in ctrl.env_kwargs
@@ -300,3 +462,79 @@ def test_training_is_seeded(tmp_path) -> None:
 
     first, second = run("a"), run("b")
     assert np.array_equal(first, second)
+
+
+def test_from_run_applies_overrides_and_rejects_what_the_run_fixes() -> None:
+    from agents import policy, train
+
+    run = Path(evaluate.DEFAULT_POLICY)
+    base = policy.read_config(run)
+    args = train.parse_args(["--from-run", str(run), "--seed", "7", "--total-timesteps", "1000",
+                             "-p", "gamma=0.95", "-s", "env_kwargs.params.k=11.0",
+                             "reward=env"])  # fmt: skip
+    cfg = train.resolve(args)
+    assert (cfg["seed"], cfg["total_timesteps"], cfg["reward"]) == (7, 1000, "env")
+    assert cfg["hyperparams"]["gamma"] == 0.95 and cfg["env_kwargs"]["params"]["k"] == 11.0
+    assert cfg["hyperparams"]["n_steps"] == base["hyperparams"]["n_steps"]
+    command = train.command_line(args, "again")
+    assert command == ("python -m agents.train --from-run agents/policies/ppo-semi-active --seed 7 "
+                       "--total-timesteps 1000 -p gamma=0.95 -s env_kwargs.params.k=11.0 "
+                       "reward=env --run-name again")  # fmt: skip
+    for argv, match in ((["--algo", "sac"], "drop --algo"),
+                        (["--config-dir", "x"], "drop --config-dir"),
+                        (["-s", "device=seed"], "instead of -s device"),
+                        (["-s", "env_kwargs.params.beta=-1"], "beta")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            train.resolve(train.parse_args(["--from-run", str(run), *argv]))
+    with pytest.raises(ValueError, match="set 'seed' with --seed"):
+        train.resolve(train.parse_args(["-s", "seed=3"]))
+
+
+def test_committed_policy_metadata_reproduces_its_config() -> None:
+    from agents import policy, train
+
+    run = Path(evaluate.DEFAULT_POLICY)
+    command = (run / "command.txt").read_text().strip()
+    argv = shlex.split(command)
+    assert argv[:3] == ["python", "-m", "agents.train"] and "/" not in " ".join(argv[3:])
+    cfg = train.resolve(train.parse_args(argv[3:]))
+    assert cfg.pop("env_spec") == policy.env_spec_from_config(policy.read_config(run))
+    assert cfg == policy.read_config(run)
+    assert (run / "seed.txt").read_text().strip() == str(cfg["seed"])
+    versions = json.loads((run / "versions.json").read_text())
+    assert versions["git_commit"] is None and "after the fact" in versions["recorded"]
+
+
+def test_policy_bind_checks_the_env_against_the_run() -> None:
+    from agents.policy import PolicyController
+    from vivenv.vector import BeamTMDVecEnv
+
+    ctrl = PolicyController.load(evaluate.DEFAULT_POLICY)
+    assert ctrl.bind(BeamTMDEnv(params=DEVICE)) is ctrl
+    assert ctrl.bind(BeamTMDVecEnv(2, params=DEVICE)) is ctrl
+    for kwargs, match in (({"control": "active"}, "control: env has 'active', the run was "
+                           "trained with 'semi-active'"),
+                          ({"c_max": 4.0}, "c_max: env has 4.0"),
+                          ({"c_min": 0.1}, "c_min: env has 0.1"),
+                          ({"control_dt": 0.05}, "control_dt"),
+                          ({"include_flow_speed": True}, "expects 6 observations")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            ctrl.bind(BeamTMDEnv(params=DEVICE, **kwargs))
+    ctrl.env_spec = {**ctrl.env_spec, "obs_names": list(reversed(NAMES))}
+    with pytest.raises(ValueError, match="obs_names: env has"):
+        ctrl.bind(BeamTMDEnv(params=DEVICE))
+
+
+def test_force_replaces_a_previous_runs_outputs_only(tmp_path) -> None:
+    from agents import rundir
+
+    run = tmp_path / "run"
+    (run / "best").mkdir(parents=True)
+    for name in ("model.zip", "best/best_model.zip", "notes.txt"):
+        (run / name).write_text("old")
+    with pytest.raises(FileExistsError, match="exists and is not empty"):
+        rundir.prepare_run_dir(run)
+    rundir.prepare_run_dir(run, force=True)
+    assert sorted(p.name for p in run.iterdir()) == ["notes.txt"]
+    rundir.prepare_run_dir(tmp_path / "empty")  # a new or empty directory needs no force
+    rundir.prepare_run_dir(tmp_path / "empty")
