@@ -7,8 +7,14 @@ suite) and ``--out DIR`` says where the outputs go (``results/<name>/`` by
 default, ``results/quick/<name>/`` for quick runs, which git ignores).
 
 ``Run`` collects the outputs: PNG figures (matplotlib, headless), CSV
-tables and one ``params.json`` with the arguments, the system parameters,
-the headline numbers and the wall time.
+tables and one ``params.json`` with the arguments, the command that
+reproduces them, the system parameters, the headline numbers and the wall
+time.
+
+Non-finite numbers are written as they are, so that a check can see them:
+``nan`` / ``inf`` / ``-inf`` in CSV cells and ``NaN`` / ``Infinity`` in
+``params.json`` (Python's ``json`` reads them back). An empty CSV cell is a
+value that does not exist (``None``), e.g. a number the seed does not print.
 """
 
 from __future__ import annotations
@@ -17,10 +23,9 @@ import argparse
 import csv
 import dataclasses
 import json
-import math
 import os
 import platform
-import sys
+import shlex
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -112,7 +117,7 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         return _jsonable(value.tolist())
     if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
+        return float(value)  # NaN / inf stay visible (json writes NaN / Infinity)
     if isinstance(value, np.integer):
         return int(value)
     return value
@@ -145,7 +150,7 @@ class Run:
         return path
 
     def csv(self, filename: str, rows: Sequence[Mapping[str, Any]]) -> Path:
-        """Write a list of dicts (same keys) as CSV; None / NaN become empty cells."""
+        """Write a list of dicts (same keys) as CSV; None is an empty cell, NaN ``nan``."""
         path = self.path(filename)
         with open(path, "w", newline="") as fh:
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -165,7 +170,7 @@ class Run:
         wall = time.perf_counter() - self._t0
         meta = {
             "experiment": self.name,
-            "command": "python -m experiments." + self.name + " " + " ".join(sys.argv[1:]),
+            "command": command(self.name, self.args),
             "args": {k: v for k, v in dataclasses.asdict(self.args).items()},
             "params": self.params,
             "results": self.results,
@@ -191,5 +196,45 @@ def _cell(value: Any) -> Any:
     if value is None:
         return ""
     if isinstance(value, (float, np.floating)):
-        return "" if not math.isfinite(value) else f"{float(value):.8g}"
+        return f"{float(value):.8g}"  # nan, inf and -inf as such
     return value
+
+
+def _token(value: Any) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def command(name: str, args: ExperimentArgs) -> str:
+    """The command line that reproduces ``args``: ``python -m experiments.<name> ...``.
+
+    Built from the parsed arguments, not from ``sys.argv`` (which is
+    ``run_all``'s when run from there): ``--quick`` if set, then every
+    option whose value differs from the default (from the ``QUICK`` value
+    in a quick run).
+    """
+    cls = type(args)
+    base = {f.name: f.default for f in dataclasses.fields(cls)}
+    if args.quick:
+        base.update(cls.QUICK)
+    parts = ["python", "-m", f"experiments.{name}"] + (["--quick"] if args.quick else [])
+    for f in dataclasses.fields(cls):
+        value = getattr(args, f.name)
+        if f.name == "quick" or value == base[f.name]:
+            continue
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(value, bool):
+            parts += [flag] if value else []
+        elif isinstance(value, tuple):
+            parts += [flag, *map(_token, value)]
+        else:
+            parts += [flag, _token(value)]
+    return shlex.join(parts)
+
+
+def system_record(params: Any) -> dict[str, Any]:
+    """``params.to_dict()`` with ``gamma`` resolved (``gamma_value``: ``mu r`` when unset).
+
+    ``params.json`` stores the value the model used, not the ``None`` that
+    means "derive it".
+    """
+    return {**params.to_dict(), "gamma": params.gamma_value}

@@ -1,4 +1,4 @@
-"""Numbers that classify a steady response: Poincare points, spectrum, Lyapunov.
+"""Numbers that classify a steady response: Poincare section, spectrum, Lyapunov, 0-1 test.
 
 The beam-wake system is autonomous (the wake is self-excited), so a periodic
 response is a limit cycle whose period is not known beforehand and is not
@@ -8,7 +8,16 @@ downwards (each maximum of the midspan deflection), found by interpolation
 on the recorded samples. A period-p limit cycle gives p distinct points, a
 quasi-periodic (torus) response a closed curve, chaos a scattered set; the
 largest Lyapunov exponent (Benettin) is ~0 for the first two and > 0 for
-chaos, and is the number that decides "chaotic".
+chaos. Two numbers check it independently of the exponent:
+
+- the 0-1 test for chaos (Gottwald and Melbourne) on the sequence of
+  section values: ``K ~ 0`` for a regular (periodic or quasi-periodic)
+  sequence, ``K ~ 1`` for a chaotic one;
+- the recurrence of the section (``section_period``): a period-p limit
+  cycle repeats after p crossings to round-off, a torus never does;
+
+and the spectrum gives the second frequency of a torus and its ratio to
+the first (``base_frequencies``).
 """
 
 from __future__ import annotations
@@ -42,30 +51,56 @@ class Section:
     q: np.ndarray
 
 
-def poincare_section(t: np.ndarray, eta: np.ndarray, eta_dot: np.ndarray, q: np.ndarray) -> Section:
-    """Maxima of ``eta``: sign changes of ``eta_dot`` refined by a parabola.
+def _cubic(y: np.ndarray, i: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Lagrange cubic through the samples ``i-1 .. i+2`` of ``y``, at ``i + x``."""
+    y0, y1, y2, y3 = y[i - 1], y[i], y[i + 1], y[i + 2]
+    return (
+        -x * (x - 1.0) * (x - 2.0) / 6.0 * y0
+        + (x + 1.0) * (x - 1.0) * (x - 2.0) / 2.0 * y1
+        - (x + 1.0) * x * (x - 2.0) / 2.0 * y2
+        + (x + 1.0) * x * (x - 1.0) / 6.0 * y3
+    )
 
-    The parabola through the three samples around each sign change gives
-    the time and value of the maximum to ``O((omega dt)**3)`` (linear
-    interpolation of ``eta_dot`` would leave ``O((omega dt)**2)``, about
-    1e-3 relative at ``dt = 0.01``, enough to split one periodic point into
-    several); ``q`` is read off the same parabola form.
+
+def _cubic_slope(y: np.ndarray, i: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """d/dx of ``_cubic``."""
+    y0, y1, y2, y3 = y[i - 1], y[i], y[i + 1], y[i + 2]
+    return (
+        -(3.0 * x * x - 6.0 * x + 2.0) / 6.0 * y0
+        + (3.0 * x * x - 4.0 * x - 1.0) / 2.0 * y1
+        - (3.0 * x * x - 2.0 * x - 2.0) / 2.0 * y2
+        + (3.0 * x * x - 1.0) / 6.0 * y3
+    )
+
+
+#: Newton steps on the cubic of ``eta_dot`` (quadratic convergence from a
+#: linear first guess: three leave round-off).
+NEWTON_STEPS = 3
+
+
+def poincare_section(t: np.ndarray, eta: np.ndarray, eta_dot: np.ndarray, q: np.ndarray) -> Section:
+    """Maxima of ``eta``: downward zeros of ``eta_dot``, on cubics through four samples.
+
+    The time of each maximum is the root of the cubic through the four
+    samples of ``eta_dot`` around its sign change (Newton from the linear
+    guess), and ``eta`` and ``q`` are read off the cubics through the same
+    samples: errors ``O((omega dt)**4)`` (at ``dt = 0.01``, ~5e-8 in time
+    and 1e-7 in ``eta``; the vertex of a parabola is ~1e-5 off in time).
+    ``q`` needs the finer record: the wake variable crosses the section
+    near its own zero, where it changes fastest (~20 per time unit) and
+    carries sharp harmonics, so samples 0.01 apart leave ~2e-4 of
+    interpolation error in it, enough to draw the one closed curve of a
+    torus as several strands; samples 0.005 apart leave ~1e-5.
     """
     i = np.nonzero((eta_dot[:-1] > 0.0) & (eta_dot[1:] <= 0.0))[0]
-    # The sample nearest the maximum is the centre of the three-point stencil.
-    j = np.where(eta[i + 1] > eta[i], i + 1, i)
-    j = j[(j >= 1) & (j <= len(eta) - 2)]
-    e0, e1, e2 = eta[j - 1], eta[j], eta[j + 1]
-    curv = e0 - 2.0 * e1 + e2
-    s = np.where(curv != 0.0, 0.5 * (e0 - e2) / np.where(curv != 0.0, curv, 1.0), 0.0)
-    s = np.clip(s, -1.0, 1.0)
-
-    def quad(y: np.ndarray) -> np.ndarray:
-        y0, y1, y2 = y[j - 1], y[j], y[j + 1]
-        return y1 + 0.5 * s * (y2 - y0) + 0.5 * s * s * (y2 - 2.0 * y1 + y0)
-
+    i = i[(i >= 1) & (i <= len(eta) - 3)]
+    x = eta_dot[i] / (eta_dot[i] - eta_dot[i + 1])  # in (0, 1]
+    for _ in range(NEWTON_STEPS):
+        slope = _cubic_slope(eta_dot, i, x)
+        step = np.divide(_cubic(eta_dot, i, x), slope, out=np.zeros_like(x), where=slope != 0.0)
+        x = np.clip(x - step, 0.0, 1.0)
     dt = t[1] - t[0] if len(t) > 1 else 0.0
-    return Section(t[j] + s * dt, quad(eta), quad(q))
+    return Section(t[i] + x * dt, _cubic(eta, i, x), _cubic(q, i, x))
 
 
 def distinct_points(points: np.ndarray, rel_tol: float = 1e-3) -> int:
@@ -73,18 +108,22 @@ def distinct_points(points: np.ndarray, rel_tol: float = 1e-3) -> int:
 
     Two points are the same when every coordinate differs by less than
     ``rel_tol`` times that coordinate's overall scale (max |value|).
-    Greedy clustering: fine for the few-hundred-point sections used here.
+    Greedy clustering in crossing order, each point compared with all
+    centres so far at once: O(n * clusters), fine for the few thousand
+    points of a chaotic section.
     """
     pts = np.atleast_2d(np.asarray(points, float))
     if pts.shape[0] == 0:
         return 0
     scale = np.maximum(np.max(np.abs(pts), axis=0), 1e-300)
     z = pts / scale
-    centres: list[np.ndarray] = []
+    centres = np.empty_like(z)
+    n = 0
     for p in z:
-        if not any(np.all(np.abs(p - c) < rel_tol) for c in centres):
-            centres.append(p)
-    return len(centres)
+        if n == 0 or not np.any(np.all(np.abs(centres[:n] - p) < rel_tol, axis=1)):
+            centres[n] = p
+            n += 1
+    return n
 
 
 def spectrum(t: np.ndarray, signal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,3 +221,104 @@ def midspan_wake_index(sim: Simulator) -> int:
     """State index of the wake variable nearest midspan."""
     nw = sim.asm.n_wake
     return sim.asm.sl_q.start + min(nw // 2, nw - 1)
+
+
+def zero_one_test(phi: np.ndarray, *, n_c: int = 100, seed: int = 0) -> float:
+    """Gottwald-Melbourne 0-1 test for chaos, correlation method: ``K`` in about [0, 1].
+
+    For each of ``n_c`` random ``c`` in ``(pi/5, 4 pi/5)`` the sequence
+    ``phi`` (mean removed) drives the translation ``z(j) = sum_{i<=j} phi(i)
+    exp(i c i)``; its mean-square displacement ``M_c(n)`` over lags
+    ``n <= N / 10`` stays bounded for a regular sequence and grows linearly
+    for a chaotic one. ``K_c`` is the correlation of ``M_c(n)`` with ``n``
+    and ``K`` their median (robust to the few ``c`` that resonate with a
+    frequency of ``phi``). Gottwald & Melbourne, SIAM J. Appl. Dyn. Syst. 8
+    (2009) 129-145.
+
+    ``phi`` must vary by more than its noise: on a constant sequence (the
+    section of a period-1 orbit) the test measures the interpolation
+    round-off, which is a random walk and reads as ``K ~ 1``.
+
+    Parameters
+    ----------
+    phi : ndarray, shape (N,)
+        The observable at successive section crossings, ``N >= 100``.
+    """
+    phi = np.asarray(phi, float)
+    n_total = len(phi)
+    if n_total < 100:
+        raise ValueError(f"phi needs at least 100 values, got {n_total}")
+    phi = phi - phi.mean()
+    n_cut = n_total // 10
+    lags = np.arange(1, n_cut + 1)
+    size = 1 << (2 * n_total - 1).bit_length()  # zero padding: linear, not circular, correlation
+    cs = np.random.default_rng(seed).uniform(math.pi / 5, 4 * math.pi / 5, n_c)
+    j = np.arange(1, n_total + 1)
+    k = np.empty(n_c)
+    for m, c in enumerate(cs):
+        z = np.cumsum(phi * np.exp(1j * c * j))
+        power = np.abs(z) ** 2
+        spec = np.fft.fft(z, size)
+        cross = np.fft.ifft(spec * np.conj(spec))[1 : n_cut + 1].real  # sum_j z(j+n) conj z(j)
+        head = np.cumsum(power)[::-1][lags]  # sum over j <= N - n of |z(j)|**2
+        tail = np.cumsum(power[::-1])[::-1][lags]  # sum over j > n of |z(j)|**2
+        msd = (head + tail - 2.0 * cross) / (n_total - lags)
+        k[m] = np.corrcoef(lags, msd)[0, 1]
+    return float(np.median(k))
+
+
+def section_period(points: np.ndarray, rel_tol: float, max_lag: int) -> int | None:
+    """Smallest lag ``p <= max_lag`` after which every section point recurs, or None.
+
+    Point ``n + p`` must lie within ``rel_tol`` of point ``n`` in every
+    coordinate (scaled by that coordinate's max |value|) for all ``n``: a
+    period-p limit cycle does so to interpolation round-off; a torus, a
+    chaotic set or a still drifting transient does not.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, d)
+        Section points in crossing order.
+    """
+    pts = np.atleast_2d(np.asarray(points, float))
+    z = pts / np.maximum(np.max(np.abs(pts), axis=0), 1e-300)
+    for lag in range(1, min(max_lag, len(z) - 1) + 1):
+        if np.max(np.abs(z[lag:] - z[:-lag])) < rel_tol:
+            return lag
+    return None
+
+
+def _refine(omega: np.ndarray, amp: np.ndarray, i: int) -> float:
+    """Peak frequency from a parabola through the log amplitudes of bins i-1, i, i+1."""
+    if i < 1 or i > len(amp) - 2 or np.any(amp[i - 1 : i + 2] <= 0.0):
+        return float(omega[i])
+    a, b, c = np.log(amp[i - 1 : i + 2])
+    denom = a - 2.0 * b + c
+    shift = 0.5 * (a - c) / denom if denom != 0.0 else 0.0
+    return float(omega[i] + shift * (omega[1] - omega[0]))
+
+
+def base_frequencies(
+    omega: np.ndarray, amp: np.ndarray, rel_height: float = 1e-3, guard_bins: int = 8
+) -> tuple[float, float | None]:
+    """The dominant angular frequency and the strongest peak not at one of its harmonics.
+
+    Peaks within ``guard_bins`` bins of a multiple of the dominant one (its
+    harmonics and the side lobes of the window) are skipped. Of a torus,
+    the second number is its second frequency; of a limit cycle there is
+    none above ``rel_height`` of the maximum (None). Both refined by a
+    parabola through the log amplitudes.
+    """
+    i1 = int(np.argmax(amp))
+    f1 = _refine(omega, amp, i1)
+    bin_width = float(omega[1] - omega[0])
+    a = amp[1:-1]
+    peak = (a > amp[:-2]) & (a >= amp[2:]) & (a > rel_height * amp[i1])
+    idx = np.nonzero(peak)[0] + 1
+    harmonic = np.round(omega[idx] / f1)
+    far = (harmonic == 0) | (np.abs(omega[idx] - harmonic * f1) > guard_bins * bin_width)
+    idx = idx[far & (omega[idx] > guard_bins * bin_width)]
+    if len(idx) == 0:
+        return f1, None
+    i2 = int(idx[np.argmax(amp[idx])])
+    return f1, _refine(omega, amp, i2)

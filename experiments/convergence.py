@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot
+from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot, system_record
 from vivenv import DEFAULT_DT, Simulator, SystemParams
 from vivenv.sweep import parallel_map
 
@@ -145,8 +145,8 @@ def main(argv: Sequence[str] | None = None) -> Run:
         run.csv("convergence.csv", rows)
         plot(run, rows)
         run.results = headline(rows)
-        run.params = {"no absorber": SystemParams(absorber="none").to_dict(),
-                      "seed TMD": SystemParams().to_dict(), "u": args.u_lock}  # fmt: skip
+        run.params = {"no absorber": system_record(SystemParams(absorber="none")),
+                      "seed TMD": system_record(SystemParams()), "u": args.u_lock}  # fmt: skip
     return run
 
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot
+from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot, system_record
 from vivenv import Simulator, SystemParams
 
 NAME = "fig4_time_response"
@@ -115,8 +115,8 @@ def main(argv: Sequence[str] | None = None) -> Run:
         for u, (tb, tt) in series.items():
             run.columns(f"midspan_u{u:g}.csv", t=tb.t, eta_bare=tb.midspan, eta_tmd=tt.midspan)
         run.params = {
-            "system_tmd": tmd.to_dict(),
-            "system_bare": bare.to_dict(),
+            "system_tmd": system_record(tmd),
+            "system_bare": system_record(bare),
             "initial_condition_u0": f"first mode, eta(1/2) = {args.eta0}, at rest; "
             "absorber at rest on the beam",
             "initial_condition_u>0": "beam and absorber at rest, q = 0.1, q' = 0",

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot
+from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot, system_record
 from experiments.fig4_time_response import arr, first_mode_state
 from vivenv import Simulator, SystemParams
 from vivenv.sweep import parallel_map
@@ -167,7 +167,7 @@ def main(argv: Sequence[str] | None = None) -> Run:
         run.results = reduction_curve(run, args)
         run.results["ARR_per_k_pct"] = {f"{r['k']:g}": r["ARR_pct"] for r in rows}
         run.params = {
-            "system (k varies)": system(args, 1.0).to_dict(),
+            "system (k varies)": system_record(system(args, 1.0)),
             "initial_condition": f"u = 0: first mode, eta(1/2) = {args.eta0}, at rest; "
             f"u = {args.u_flow:g}: at rest, q = 0.1",
         }

@@ -3,14 +3,17 @@
 For each absorber mass ratio ``beta`` (0: no absorber; the seed's ``k = 100``,
 ``c = 0.5`` otherwise) the shedding frequency ``Omega_s = Omega_0s u`` is
 swept up and then down. The full state (beam, absorber, all wake
-variables) is carried from one point to the next, so a branch is followed
-as long as it exists and coexisting branches show as a difference between
-the two sweeps (hysteresis). At each point the system settles for
+variables) is carried from one point to the next, and through the turning
+point: the down sweep starts from the state the up sweep ended in. So a
+branch is followed as long as it exists and coexisting branches show as a
+difference between the two sweeps (hysteresis). The up sweep starts from
+rest with the wake at ``q = 0.1``. At each point the system settles for
 ``settle`` time units; ``max |eta(1/2)|``, the RMS and the dominant
 response frequency are measured over the next ``measure`` units.
 
-The sweeps are independent of one another and run on a process pool
-(``vivenv.sweep.continuation_many``).
+The systems (one per ``beta``) are independent of one another and run on a
+process pool, each as one up-then-down task
+(``vivenv.sweep.continuation_up_down_many``).
 
 Run: ``python -m experiments.fig6_frequency_response [--quick] [--out DIR]``.
 """
@@ -22,11 +25,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot
+from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot, system_record
 from experiments.fig7_9_dynamics import Args as Fig79Args
 from vivenv import SystemParams
 from vivenv.linear import natural_frequencies
-from vivenv.sweep import continuation_many, up_down
+from vivenv.sweep import continuation_up_down_many
 
 NAME = "fig6_frequency_response"
 #: Relative up/down difference of the RMS amplitude counted as two branches,
@@ -141,16 +144,12 @@ def main(argv: Sequence[str] | None = None) -> Run:
     with Run(NAME, args) as run:
         base = SystemParams()
         omega = np.linspace(args.omega_min, args.omega_max, args.n_points)
-        up_u, down_u = up_down(omega / base.Omega_0s)
-        jobs = []
-        for beta in args.betas:
-            jobs += [(system(beta, args), up_u), (system(beta, args), down_u)]
-        sweeps = continuation_many(
+        jobs = [(system(beta, args), omega / base.Omega_0s) for beta in args.betas]
+        sweeps = continuation_up_down_many(
             jobs, settle=args.settle, measure=args.measure, workers=args.n_workers()
         )
         curves, rows = {}, []
-        for i, beta in enumerate(args.betas):
-            up, down = sweeps[2 * i], sweeps[2 * i + 1]
+        for beta, (up, down) in zip(args.betas, sweeps, strict=True):
             curves[beta] = (omega, up, down)
             for sweep, direction in ((up, "up"), (down, "down")):
                 for j, u in enumerate(sweep.speeds):
@@ -181,8 +180,9 @@ def main(argv: Sequence[str] | None = None) -> Run:
         run.csv("fig6_sweeps.csv", rows)
         plot(run, args, curves)
         run.params = {
-            "systems": {label(b): system(b, args).to_dict() for b in args.betas},
-            "initial_state": "first point from rest with q = 0.1; then carried",
+            "systems": {label(b): system_record(system(b, args)) for b in args.betas},
+            "initial_state": "up sweep from rest with q = 0.1; then carried, "
+            "the down sweep from the up sweep's final state",
         }
     return run
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot
+from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot, system_record
 from vivenv import SystemParams
 from vivenv.linear import linear_stability, lock_in_bands
 from vivenv.sweep import steady_many
@@ -164,7 +164,7 @@ def main(argv: Sequence[str] | None = None) -> Run:
             }
         run.csv("lock_in_simulation.csv", sim_rows)
         run.csv("lock_in_linear.csv", lin_rows)
-        run.params = {name: p.to_dict() for name, p in systems().items()}
+        run.params = {name: system_record(p) for name, p in systems().items()}
     return run
 
 

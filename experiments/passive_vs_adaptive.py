@@ -10,8 +10,13 @@ feedback and the trained policy, plus the grid-mean RMS per controller.
 
 If the JSON does not exist the script rolls the controllers out itself
 (``own_evaluation``): every one that needs no new tuning or training, on
-the agents' default evaluation settings (about 2 s per controller), or
-with ``--quick`` a seconds-long smoke test.
+the agents' default evaluation settings (about 2 s per controller).
+``--quick`` without ``--json`` never reads the committed JSON: it always
+rolls out its own seconds-long smoke test (the untuned laws, two speeds,
+20 control steps), so the test suite exercises the rollout, the figure
+and the tables rather than replotting the committed evaluation. The
+source recorded in ``params.json`` is a path relative to the repository
+root (or as given, for a file outside it).
 
 Run: ``python -m experiments.passive_vs_adaptive [--json PATH] [--quick] [--out DIR]``.
 """
@@ -105,11 +110,21 @@ def own_evaluation(quick: bool) -> dict[str, Any]:
     return {"controllers": out, "settings": settings.to_dict(), "source": source}
 
 
+def _source(path: Path) -> str:
+    """``path`` relative to the repository root if it lies inside it (no absolute paths)."""
+    try:
+        return path.resolve().relative_to(REPO_ROOT).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def load_report(args: Args) -> tuple[dict[str, Any], str]:
-    for name in (args.json,) if args.json else DEFAULT_JSONS:
+    """The evaluation to draw and where it came from (see the module docstring)."""
+    candidates = (args.json,) if args.json else () if args.quick else DEFAULT_JSONS
+    for name in candidates:
         path = Path(name) if Path(name).is_absolute() else REPO_ROOT / name
         if path.is_file():
-            return json.loads(path.read_text()), str(path)
+            return json.loads(path.read_text()), _source(path)
     if args.json:
         raise ValueError(f"json: no such file {args.json!r}")
     report = own_evaluation(args.quick)

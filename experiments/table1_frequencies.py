@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot
+from experiments._common import ExperimentArgs, Run, arg, parse_args, pyplot, system_record
 from vivenv import preset
 from vivenv.linear import exact_frequencies, natural_frequencies
 
@@ -39,6 +39,9 @@ SEED = {
     (1000, 1.0): ((5.68, 5.62), (None, 46.98), (102.98, 102.45)),
     (1000, 3.0): ((3.77, 3.65), (None, 42.18), (102.36, 101.53)),
 }
+#: Columns of table1.csv that are empty where the seed prints no value (its
+#: Omega_2 "Present" column): the value and its error.
+EMPTY_COLUMNS = {"table1.csv": ("seed_present", "err_seed_present_pct")}
 #: Relative distance below which a frequency is the bare antisymmetric (2m pi)**2.
 ANTISYM_RTOL = 1e-9
 
@@ -75,8 +78,9 @@ def exact(k: float, beta: float) -> np.ndarray:
     return np.r_[np.nan, f[:2]] if beta == 0.0 else f
 
 
-def _pct(value: float | None, ref: float) -> float:
-    return math.nan if value is None else 100.0 * (value - ref) / ref
+def _pct(value: float | None, ref: float) -> float | None:
+    """Error of ``value`` against ``ref`` in percent; None where the seed prints nothing."""
+    return None if value is None else 100.0 * (value - ref) / ref
 
 
 def table_rows(n_modes: Sequence[int]) -> list[dict]:
@@ -110,20 +114,22 @@ def convergence(modes: Sequence[int]) -> dict[tuple, np.ndarray]:
     return out
 
 
+def _fmt(value: float | None, digits: int) -> str:
+    return "-" if value is None or math.isnan(value) else f"{value:.{digits}f}"
+
+
 def markdown(rows: list[dict], n_modes: Sequence[int]) -> str:
-    """The table in Markdown, for the README."""
-    head = ["k", "beta", "freq."] + [f"N={n}" for n in n_modes] + ["exact", "seed", "seed ref."]
-    head += [f"err N={n_modes[0]} %", "err seed %"]
+    """The table in Markdown (every column of table1.csv), for the README."""
+    head = ["k", "beta", "freq."] + [f"N={n}" for n in n_modes]
+    head += ["exact", "seed Present", "seed Ref."]
+    head += [f"err N={n} %" for n in n_modes] + ["err seed Present %", "err seed Ref. %"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-
-        def fmt(v: float | None, d: int = 3) -> str:
-            return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{d}f}"
-
         cells = [str(r["k"]), f"{r['beta']:g}", r["frequency"]]
-        cells += [fmt(r[f"galerkin_N{n}"]) for n in n_modes]
-        cells += [fmt(r["exact"]), fmt(r["seed_present"], 2), fmt(r["seed_ref"], 2)]
-        cells += [fmt(r[f"err_galerkin_N{n_modes[0]}_pct"], 3), fmt(r["err_seed_present_pct"], 2)]
+        cells += [_fmt(r[f"galerkin_N{n}"], 3) for n in n_modes]
+        cells += [_fmt(r["exact"], 3), _fmt(r["seed_present"], 2), _fmt(r["seed_ref"], 2)]
+        cells += [_fmt(r[f"err_galerkin_N{n}_pct"], 4) for n in n_modes]
+        cells += [_fmt(r["err_seed_present_pct"], 2), _fmt(r["err_seed_ref_pct"], 2)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -153,8 +159,7 @@ def plot(
     for i, (lab, key) in enumerate(series.items()):
         worst = []
         for case in cases:
-            vals = [abs(r[key]) for r in rows if (r["k"], r["beta"]) == case]
-            vals = [v for v in vals if np.isfinite(v)]
+            vals = [abs(r[key]) for r in rows if (r["k"], r["beta"]) == case and r[key] is not None]
             worst.append(max(vals) if vals else np.nan)
         ax2.bar(
             np.arange(len(cases)) + (i - 0.5 * (len(series) - 1)) * width, worst, width, label=lab
@@ -188,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> Run:
         plot(run, modes, conv, rows, n_modes)
         with_seed = [r for r in rows if r["seed_present"] is not None and r["beta"] > 0]
         refs = [r for r in rows if r["seed_ref"] is not None and r["beta"] > 0]
-        run.params["system"] = preset("in-vacuo", c=0.0).to_dict()
+        run.params["system"] = system_record(preset("in-vacuo", c=0.0))
         run.results = {
             f"worst_err_galerkin_N{n}_pct": max(abs(r[f"err_galerkin_N{n}_pct"]) for r in rows)
             for n in n_modes

@@ -8,8 +8,9 @@ Three building blocks, used by ``experiments/``:
   of the compiled ``advance_batch`` kernel and returns their steady peak and
   RMS midspan amplitudes;
 - ``continuation`` walks a list of flow speeds carrying the full state from
-  one point to the next, so that coexisting branches (jumps, hysteresis)
-  show when the list is swept up and then down.
+  one point to the next; ``continuation_up_down`` sweeps up and then back
+  down from the up sweep's final state, so that coexisting branches (jumps,
+  hysteresis) show as a difference between the two sweeps.
 """
 
 from __future__ import annotations
@@ -215,6 +216,50 @@ def up_down(values: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
 def _continuation_task(args: tuple[SystemParams, np.ndarray, dict[str, Any]]):
     params, speeds, kw = args
     return continuation(params, speeds, **kw)
+
+
+def continuation_up_down(
+    params: SystemParams,
+    speeds: Sequence[float],
+    *,
+    settle: float,
+    measure: float,
+    x0: np.ndarray | None = None,
+    dt: float = DEFAULT_DT,
+    sample_every: int = 10,
+) -> tuple[ContinuationResult, ContinuationResult]:
+    """``continuation`` up the sorted ``speeds`` from ``x0``, then down from where it ended.
+
+    The down sweep starts from the up sweep's final state (the state is
+    carried through the turning point as well), so its first point, the
+    highest speed, continues the up sweep's last one. If that state is not
+    finite (the last up point diverged) the down sweep starts from ``x0``.
+    """
+    kw = dict(settle=settle, measure=measure, dt=dt, sample_every=sample_every)
+    up_speeds, down_speeds = up_down(speeds)
+    up = continuation(params, up_speeds, x0=x0, **kw)
+    last = up.states[-1]
+    down = continuation(params, down_speeds, x0=last if np.all(np.isfinite(last)) else x0, **kw)
+    return up, down
+
+
+def _up_down_task(args: tuple[SystemParams, np.ndarray, dict[str, Any]]):
+    params, speeds, kw = args
+    return continuation_up_down(params, speeds, **kw)
+
+
+def continuation_up_down_many(
+    jobs: Sequence[tuple[SystemParams, Sequence[float]]],
+    *,
+    settle: float,
+    measure: float,
+    workers: int | None = None,
+    dt: float = DEFAULT_DT,
+) -> list[tuple[ContinuationResult, ContinuationResult]]:
+    """``continuation_up_down`` for several systems (e.g. one per beta) in parallel."""
+    kw = dict(settle=settle, measure=measure, dt=dt)
+    tasks = [(p, np.asarray(s, float), kw) for p, s in jobs]
+    return parallel_map(_up_down_task, tasks, workers)
 
 
 def continuation_many(
