@@ -314,6 +314,16 @@ def damping_to_action(cfg: EnvConfig, c: float) -> float:
     return min(max(a, -1.0), 1.0)
 
 
+def action_to_force(cfg: EnvConfig, a: float) -> float:
+    """Active map ``F = a F_max``, ``a`` clipped to [-1, 1]."""
+    return min(max(float(a), -1.0), 1.0) * cfg.F_max
+
+
+def force_to_action(cfg: EnvConfig, F: float) -> float:
+    """Inverse of ``action_to_force``, clipped to [-1, 1]."""
+    return min(max(float(F) / cfg.F_max, -1.0), 1.0)
+
+
 def initial_action(cfg: EnvConfig) -> float:
     """The action equivalent of the passive absorber used before the first step."""
     return damping_to_action(cfg, cfg.params.c) if cfg.control == "semi-active" else 0.0

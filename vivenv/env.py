@@ -266,11 +266,11 @@ class BeamTMDEnv(gym.Env):
 
     def action_to_force(self, a: float) -> float:
         """Active force ``F = a F_max`` of action ``a`` (clipped to [-1, 1])."""
-        return min(max(float(a), -1.0), 1.0) * self.config.F_max
+        return _core.action_to_force(self.config, a)
 
     def force_to_action(self, F: float) -> float:
         """Action giving force ``F`` (clipped to [-1, 1])."""
-        return min(max(float(F) / self.config.F_max, -1.0), 1.0)
+        return _core.force_to_action(self.config, F)
 
     # ------------------------------------------------------------- flow speed
     @property

@@ -335,7 +335,7 @@ class BeamTMDVecEnv(VecEnv):
         return _core.damping_to_action(self.config, c)
 
     def action_to_force(self, a: float) -> float:
-        return min(max(float(a), -1.0), 1.0) * self.config.F_max
+        return _core.action_to_force(self.config, a)
 
     def force_to_action(self, F: float) -> float:
-        return min(max(float(F) / self.config.F_max, -1.0), 1.0)
+        return _core.force_to_action(self.config, F)
