@@ -25,3 +25,12 @@ def assert_same(run1, run2):
 
 def random_actions(n, seed=0):
     return np.random.default_rng(seed).uniform(-1, 1, (n, 1)).astype(np.float32)
+
+
+def assert_all_parameters_changed(before, model):
+    """Every policy parameter moved from its snapshot ``before`` during training."""
+    after = list(model.policy.parameters())
+    assert all(
+        not np.array_equal(b.numpy(), a.detach().numpy())
+        for b, a in zip(before, after, strict=True)
+    )

@@ -24,7 +24,7 @@ CONTROLS = ("semi-active", "active")
 ABSORBERS = ("tmd", "none")
 # check_env's only complaint: the documented unbounded physical channels.
 INFINITE_BOUND = "A Box observation space m"
-from _envtools import assert_same, random_actions, rollout  # noqa: E402
+from _envtools import assert_all_parameters_changed, assert_same, random_actions, rollout  # noqa: E402
 
 
 # ---------------------------------------------------------------- episodes
@@ -248,11 +248,7 @@ def test_ppo_smoke_on_random_flow_speed():
     model = PPO("MlpPolicy", env, n_steps=512, batch_size=128, n_epochs=2, seed=0, device="cpu")
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=2048)
-    after = list(model.policy.parameters())
-    assert all(
-        not np.array_equal(b.numpy(), a.detach().numpy())
-        for b, a in zip(before, after, strict=True)
-    )
+    assert_all_parameters_changed(before, model)
     # every finished 200-step episode reached the Monitor (10 of them in 2048 steps)
     lengths = [ep["l"] for ep in model.ep_info_buffer]
     assert lengths == [200] * 10

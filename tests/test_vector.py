@@ -7,6 +7,7 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
+from _envtools import assert_all_parameters_changed
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from vivenv.env import BeamTMDEnv
@@ -216,10 +217,6 @@ def test_ppo_smoke_on_batched_env():
     model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=2, seed=0, device="cpu")
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=4096)
-    after = list(model.policy.parameters())
-    assert all(
-        not np.array_equal(b.numpy(), a.detach().numpy())
-        for b, a in zip(before, after, strict=True)
-    )
+    assert_all_parameters_changed(before, model)
     # VecNormalize saw the observations: its running mean left its initial zeros
     assert venv.obs_rms.count > 4096 and np.all(venv.obs_rms.mean != 0.0)

@@ -33,7 +33,33 @@ from .render import BeamRenderer, HumanViewer
 RENDER_MODES = ("human", "rgb_array")
 
 
-class BeamTMDEnv(gym.Env):
+class ActionMaps:
+    """Action <-> damping / force conversions of an env holding an ``EnvConfig``.
+
+    Shared by ``BeamTMDEnv`` and ``vivenv.vector.BeamTMDVecEnv`` (whose copies
+    all use one config); the maps themselves live in ``vivenv._core``.
+    """
+
+    config: _core.EnvConfig
+
+    def action_to_damping(self, a: float) -> float:
+        """Semi-active damping ``c`` of action ``a`` (clipped to [-1, 1])."""
+        return _core.action_to_damping(self.config, a)
+
+    def damping_to_action(self, c: float) -> float:
+        """Action giving damping ``c`` (clipped to [-1, 1])."""
+        return _core.damping_to_action(self.config, c)
+
+    def action_to_force(self, a: float) -> float:
+        """Active force ``F = a F_max`` of action ``a`` (clipped to [-1, 1])."""
+        return _core.action_to_force(self.config, a)
+
+    def force_to_action(self, F: float) -> float:
+        """Action giving force ``F`` (clipped to [-1, 1])."""
+        return _core.force_to_action(self.config, F)
+
+
+class BeamTMDEnv(ActionMaps, gym.Env):
     r"""Suppress the vortex-induced vibration of a beam with a tuned mass damper.
 
     ## Description
@@ -254,23 +280,6 @@ class BeamTMDEnv(gym.Env):
             self._ws, np.zeros((1, N_STATS)), self._status, self._obs, self._rew, self._aux,
             self._inv_scale, np.zeros((1, 1)),
         )  # fmt: skip
-
-    # ------------------------------------------------------------- conversions
-    def action_to_damping(self, a: float) -> float:
-        """Semi-active damping ``c`` of action ``a`` (clipped to [-1, 1])."""
-        return _core.action_to_damping(self.config, a)
-
-    def damping_to_action(self, c: float) -> float:
-        """Action giving damping ``c`` (clipped to [-1, 1])."""
-        return _core.damping_to_action(self.config, c)
-
-    def action_to_force(self, a: float) -> float:
-        """Active force ``F = a F_max`` of action ``a`` (clipped to [-1, 1])."""
-        return _core.action_to_force(self.config, a)
-
-    def force_to_action(self, F: float) -> float:
-        """Action giving force ``F`` (clipped to [-1, 1])."""
-        return _core.force_to_action(self.config, F)
 
     # ------------------------------------------------------------- flow speed
     @property

@@ -207,15 +207,16 @@ def continuation(
     return ContinuationResult(np.asarray(speeds, float), states=states, **out)
 
 
+def _apply(job: tuple[Callable[..., Any], SystemParams, np.ndarray, dict[str, Any]]) -> Any:
+    """Process-pool adapter: ``fn(params, speeds, **kw)`` of one picklable job."""
+    fn, params, speeds, kw = job
+    return fn(params, speeds, **kw)
+
+
 def up_down(values: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """The sweep ``values`` ascending and the same values descending."""
     up = np.sort(np.asarray(values, dtype=float))
     return up, up[::-1].copy()
-
-
-def _continuation_task(args: tuple[SystemParams, np.ndarray, dict[str, Any]]):
-    params, speeds, kw = args
-    return continuation(params, speeds, **kw)
 
 
 def continuation_up_down(
@@ -243,11 +244,6 @@ def continuation_up_down(
     return up, down
 
 
-def _up_down_task(args: tuple[SystemParams, np.ndarray, dict[str, Any]]):
-    params, speeds, kw = args
-    return continuation_up_down(params, speeds, **kw)
-
-
 def continuation_up_down_many(
     jobs: Sequence[tuple[SystemParams, Sequence[float]]],
     *,
@@ -259,7 +255,7 @@ def continuation_up_down_many(
     """``continuation_up_down`` for several systems (e.g. one per beta) in parallel."""
     kw = dict(settle=settle, measure=measure, dt=dt)
     tasks = [(p, np.asarray(s, float), kw) for p, s in jobs]
-    return parallel_map(_up_down_task, tasks, workers)
+    return parallel_map(_apply, [(continuation_up_down, *t) for t in tasks], workers)
 
 
 def continuation_many(
@@ -273,12 +269,7 @@ def continuation_many(
     """Several independent ``continuation`` sweeps (e.g. up and down, per beta) in parallel."""
     kw = dict(settle=settle, measure=measure, dt=dt)
     tasks = [(p, np.asarray(s, float), kw) for p, s in jobs]
-    return parallel_map(_continuation_task, tasks, workers)
-
-
-def _steady_task(args: tuple[SystemParams, np.ndarray, dict[str, Any]]) -> SteadyResult:
-    params, speeds, kw = args
-    return steady_batch(params, speeds, **kw)
+    return parallel_map(_apply, [(continuation, *t) for t in tasks], workers)
 
 
 def steady_many(
@@ -295,7 +286,7 @@ def steady_many(
     workers = default_workers() if workers is None else workers
     chunks = [c for c in np.array_split(speeds, max(1, min(workers, len(speeds)))) if len(c)]
     kw = dict(duration=duration, measure=measure, dt=dt)
-    parts = parallel_map(_steady_task, [(params, c, kw) for c in chunks], workers)
+    parts = parallel_map(_apply, [(steady_batch, params, c, kw) for c in chunks], workers)
     return SteadyResult(
         speeds,
         np.concatenate([p.peak for p in parts]),

@@ -38,6 +38,7 @@ from ._core import (
     check_nonnegative,
 )
 from ._kernels import N_STATS
+from .env import ActionMaps
 from .integrate import Simulator
 from .render import BeamRenderer
 
@@ -53,7 +54,7 @@ def _check_n_envs(n_envs: Any) -> int:
     return int(n_envs)
 
 
-class BeamTMDVecEnv(VecEnv):
+class BeamTMDVecEnv(ActionMaps, VecEnv):
     """``n_envs`` copies of ``BeamTMDEnv`` advanced together.
 
     Parameters
@@ -327,15 +328,3 @@ class BeamTMDVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False] * len(list(self._get_indices(indices)))
 
-    # The copy-independent conversions of BeamTMDEnv.
-    def action_to_damping(self, a: float) -> float:
-        return _core.action_to_damping(self.config, a)
-
-    def damping_to_action(self, c: float) -> float:
-        return _core.damping_to_action(self.config, c)
-
-    def action_to_force(self, a: float) -> float:
-        return _core.action_to_force(self.config, a)
-
-    def force_to_action(self, F: float) -> float:
-        return _core.force_to_action(self.config, F)
