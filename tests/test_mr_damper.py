@@ -245,7 +245,8 @@ def test_scaling_is_a_similitude_of_the_paper_test():
     m = 2 * 0.3 / (1 + math.pi / 12)  # Den Hartog, midspan, default beam (model.md 7)
     c_dh = 2 * 0.3 * s.omega_ref * math.sqrt(3 * m / (8 * (1 + m) ** 3))
     assert s.force_ratio == pytest.approx(s.force_capacity / (c_dh * s.omega_ref * s.stroke_ref))
-    assert P.scaled(c_eq_max=10.0).alpha_b == pytest.approx(2 * free.params.alpha_b)
+    doubled = dimensionless_mr(P, c_eq_max=10.0).params
+    assert doubled.alpha_b == pytest.approx(2 * free.params.alpha_b)
 
 
 def test_scaling_rejects_bad_values():

@@ -182,6 +182,7 @@ def cmd_damper(args: argparse.Namespace) -> None:
     """
     from . import validation as V
     from .physics import mr_damper as mr
+    from .physics.mr_scaling import dimensionless_mr
 
     stroke = V.positive("stroke", args.stroke)
     omega = V.positive("frequency", args.frequency)
@@ -189,7 +190,7 @@ def cmd_damper(args: argparse.Namespace) -> None:
     samples = V.integer("samples", args.samples, 8, 100_000)
     units = "beam" if args.dimensionless else "SI"
     if args.device == "mr":
-        params = mr.SPENCER_1997.scaled() if args.dimensionless else mr.SPENCER_1997
+        params = dimensionless_mr().params if args.dimensionless else mr.SPENCER_1997
         command = V.in_range("command", args.voltage, 0.0, params.v_max)
         loop = mr.simulate_sinusoid(params, stroke, omega, command, cycles=cycles,
                                     samples=samples)  # fmt: skip

@@ -16,12 +16,12 @@ import math
 from dataclasses import dataclass
 
 from .. import validation as V
-from .mr_damper import (
+from .mr_damper import simulate_sinusoid
+from .mr_params import (
     SPENCER_1997,
     SPENCER_TEST_AMPLITUDE,
     SPENCER_TEST_FREQUENCY_HZ,
     MRDamperParams,
-    simulate_sinusoid,
 )
 
 #: The environment's control interval (``vivenv.envs.config.DEFAULT_CONTROL_DT``),
