@@ -51,7 +51,7 @@ def test_published_table_converted_to_si():
     assert P.gamma == pytest.approx(363.0e4) and P.beta == pytest.approx(363.0e4)
     assert (P.A, P.n, P.eta, P.v_max) == (301.0, 2.0, 190.0, 2.25)
     assert P.time_constant == pytest.approx(1 / 190.0)
-    assert P.kernel_args() == tuple(getattr(P, f) for f in mr.KERNEL_FIELDS)
+    assert P.kernel_args() == tuple(getattr(P, f) for f in mr.KERNEL_FIELDS[:-1]) + (P.eta,)
 
 
 @pytest.mark.parametrize(

@@ -21,7 +21,7 @@ stiffness bound at the step's larger end speed (``mr_damper.substeps``'s
 formula), so each step is a function of its own state (bit for bit
 reproducible). Nothing allocates per step.
 
-Parameters ``p`` (float64 array, ``P_ROWS``): the 14 ``mr_damper.KERNEL_FIELDS``,
+Parameters ``p`` (float64 array, ``P_ROWS``): the 15 ``mr_damper.KERNEL_FIELDS``,
 then the relaxation coefficient and yield rate of ``stiffness_rate``
 (``P_RELAX``, ``P_YIELD``), the sub-step cap ``P_MAX_SUB``, ``passes``
 (``P_PASSES``) and the largest command ``P_V_MAX``.
@@ -38,8 +38,9 @@ from . import kernels as K
 from .model import M_PHI_MID, M_PHI_TMD
 from .mr_damper import RK4_STABILITY, SAFETY, MRDamperParams, mr_advance, mr_rates
 
-P_RELAX, P_YIELD, P_MAX_SUB, P_PASSES, P_V_MAX = 14, 15, 16, 17, 18
-P_ROWS = 19
+N_KERNEL = 15  # len(KERNEL_FIELDS)
+P_RELAX, P_YIELD, P_MAX_SUB, P_PASSES, P_V_MAX = 15, 16, 17, 18, 19
+P_ROWS = 20
 #: Damper states: Bouc-Wen ``z``, internal displacement ``y``, filtered command ``u_f``.
 MR_Z, MR_Y, MR_U = range(3)
 N_MR = 3
@@ -58,7 +59,7 @@ def kernel_params(params: MRDamperParams, passes: int = 2) -> np.ndarray:
     alpha, c0, c1 = params.coefficients(params.v_max)
     relax = params.n * (params.gamma + abs(params.beta)) * params.z_saturation ** (params.n - 1.0)
     p = np.zeros(P_ROWS)
-    p[:14] = params.kernel_args()
+    p[:N_KERNEL] = params.kernel_args()
     p[P_RELAX] = relax
     p[P_YIELD] = alpha * params.A / (c0 + c1)
     p[P_MAX_SUB] = MAX_SUBSTEPS
@@ -70,8 +71,9 @@ def kernel_params(params: MRDamperParams, passes: int = 2) -> np.ndarray:
 @njit(cache=True)
 def n_substeps(h, speed, p):
     """``mr_damper.substeps`` in compiled code: RK4 sub-steps for a step ``h`` at ``speed``."""
-    # the command filter's rate eta (p[13]) bounds it too (106: below the yield rate here)
-    rate = max(p[P_RELAX] * abs(speed) + p[P_YIELD], p[13])
+    # the command filter's rates eta, eta_fall (p[13], p[14]) bound it too (106: below the
+    # yield rate for the published damper)
+    rate = max(p[P_RELAX] * abs(speed) + p[P_YIELD], max(p[13], p[14]))
     n = math.ceil(h * rate / (SAFETY * RK4_STABILITY))
     return int(min(max(n, 1.0), p[P_MAX_SUB]))
 
@@ -94,7 +96,7 @@ def damper_force(x, mr, v, m, p):
     s, sd = stroke_of(x, m)
     _, _, _, f = mr_rates(mr[MR_Z], mr[MR_Y], mr[MR_U], s, sd, v, p[0], p[1], p[2],
                           p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11], p[12],
-                          p[13])  # fmt: skip
+                          p[13], p[14])  # fmt: skip
     return f
 
 
@@ -109,7 +111,7 @@ def mr_host_step(x, mr, h, m, u, v, p, ws, xs, S_tol, out):
     s0, sd0 = stroke_of(x, m)
     z, y, uf = mr[MR_Z], mr[MR_Y], mr[MR_U]
     _, _, _, f0 = mr_rates(z, y, uf, s0, sd0, v, p[0], p[1], p[2], p[3], p[4], p[5], p[6],
-                           p[7], p[8], p[9], p[10], p[11], p[12], p[13])  # fmt: skip
+                           p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14])  # fmt: skip
     two = p[P_PASSES] > 1.5
     if two:
         for i in range(ns):
@@ -120,7 +122,7 @@ def mr_host_step(x, mr, h, m, u, v, p, ws, xs, S_tol, out):
     n_sub = n_substeps(h, max(abs(sd0), abs(sd1)), p)
     z, y, uf, fbar, work = mr_advance(z, y, uf, s0, sd0, s1, sd1, v, h, n_sub, p[0], p[1],
                                       p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10],
-                                      p[11], p[12], p[13])  # fmt: skip
+                                      p[11], p[12], p[13], p[14])  # fmt: skip
     if two:
         for i in range(ns):
             x[i] = xs[i]

@@ -56,14 +56,16 @@ MAX_STEPS = 20_000_000
 
 @njit(cache=True)
 def mr_rates(z, y, u, x, xd, v, c0a, c0b, k0, c1a, c1b, k1, x0, alpha_a, alpha_b,
-             gamma, beta, A, n, eta):  # fmt: skip
+             gamma, beta, A, n, eta, eta_fall):  # fmt: skip
     """Rates ``(z', y', u')`` and force ``F`` of the modified Bouc-Wen damper.
 
     Scalars only, no allocation: meant to be inlined into a compiled step.
     ``x, xd``: piston displacement and velocity; ``v``: command; the
     parameters in the order of ``KERNEL_FIELDS``. ``F`` is the force the
     damper exerts on the piston's driver (positive opposing ``x' > 0`` in
-    the post-yield regime); the power it absorbs is ``F * xd``.
+    the post-yield regime); the power it absorbs is ``F * xd``. The command
+    filter's rate is ``eta`` while ``v >= u`` and ``eta_fall`` below (equal
+    for the published model: the same arithmetic either way).
     """
     alpha = alpha_a + alpha_b * u
     c0 = c0a + c0b * u
@@ -76,7 +78,7 @@ def mr_rates(z, y, u, x, xd, v, c0a, c0b, k0, c1a, c1b, k1, x0, alpha_a, alpha_b
     else:
         azn1 = az ** (n - 1.0)
     zd = -gamma * abs(d) * z * azn1 - beta * d * az * azn1 + A * d
-    ud = -eta * (u - v)
+    ud = -(eta if v >= u else eta_fall) * (u - v)
     return zd, yd, ud, c1 * yd + k1 * (x - x0)
 
 
@@ -92,7 +94,7 @@ def _hermite(s, h, x0, xd0, x1, xd1):
 
 @njit(cache=True)
 def mr_advance(z, y, u, x0, xd0, x1, xd1, v, h, n_sub, c0a, c0b, k0, c1a, c1b, k1, x0s,
-               alpha_a, alpha_b, gamma, beta, A, n, eta):  # fmt: skip
+               alpha_a, alpha_b, gamma, beta, A, n, eta, eta_fall):  # fmt: skip
     """Advance the damper over one step ``h`` of a host integrator, in ``n_sub`` RK4 sub-steps.
 
     The stroke is the cubic Hermite interpolant of its values and rates at
@@ -103,7 +105,7 @@ def mr_advance(z, y, u, x0, xd0, x1, xd1, v, h, n_sub, c0a, c0b, k0, c1a, c1b, k
     ``h / n_sub`` inside RK4's stability limit (``substeps``). ``x0s`` is
     the kernel parameter ``x0``. Scalars only, no allocation.
     """
-    p = (c0a, c0b, k0, c1a, c1b, k1, x0s, alpha_a, alpha_b, gamma, beta, A, n, eta)
+    p = (c0a, c0b, k0, c1a, c1b, k1, x0s, alpha_a, alpha_b, gamma, beta, A, n, eta, eta_fall)
     hs = h / n_sub
     impulse = 0.0
     work = 0.0
@@ -139,12 +141,12 @@ def substeps(params: MRDamperParams, h: float, velocity: float) -> int:
 def _rk4_sinusoid(amplitude, omega, v, h, n_steps, every, z0, y0, u0, p, out):
     """RK4 under ``x = amplitude sin(omega t)``; writes every ``every``-th state.
 
-    ``p``: the 14 kernel parameters; ``out`` (n_steps // every + 1, 5):
+    ``p``: the 15 kernel parameters; ``out`` (n_steps // every + 1, 5):
     rows ``(t, z, y, u, F)``. Returns the index of the first non-finite
     step (0 if none).
     """
     c0a, c0b, k0, c1a, c1b, k1, x0 = p[0], p[1], p[2], p[3], p[4], p[5], p[6]
-    aa, ab, gam, bet, A, n, eta = p[7], p[8], p[9], p[10], p[11], p[12], p[13]
+    aa, ab, gam, bet, A, n, eta, etf = p[7], p[8], p[9], p[10], p[11], p[12], p[13], p[14]
     z, y, u = z0, y0, u0
     row = 0
     for i in range(n_steps + 1):
@@ -152,7 +154,7 @@ def _rk4_sinusoid(amplitude, omega, v, h, n_steps, every, z0, y0, u0, p, out):
         x = amplitude * math.sin(omega * t)
         xd = amplitude * omega * math.cos(omega * t)
         k1z, k1y, k1u, f = mr_rates(z, y, u, x, xd, v, c0a, c0b, k0, c1a, c1b, k1, x0,
-                                    aa, ab, gam, bet, A, n, eta)  # fmt: skip
+                                    aa, ab, gam, bet, A, n, eta, etf)  # fmt: skip
         if i % every == 0:
             out[row, 0], out[row, 1], out[row, 2], out[row, 3], out[row, 4] = t, z, y, u, f
             row += 1
@@ -163,13 +165,13 @@ def _rk4_sinusoid(amplitude, omega, v, h, n_steps, every, z0, y0, u0, p, out):
         xe, xde = amplitude * math.sin(omega * te), amplitude * omega * math.cos(omega * te)
         k2z, k2y, k2u, _ = mr_rates(z + 0.5 * h * k1z, y + 0.5 * h * k1y, u + 0.5 * h * k1u,
                                     xm, xdm, v, c0a, c0b, k0, c1a, c1b, k1, x0,
-                                    aa, ab, gam, bet, A, n, eta)  # fmt: skip
+                                    aa, ab, gam, bet, A, n, eta, etf)  # fmt: skip
         k3z, k3y, k3u, _ = mr_rates(z + 0.5 * h * k2z, y + 0.5 * h * k2y, u + 0.5 * h * k2u,
                                     xm, xdm, v, c0a, c0b, k0, c1a, c1b, k1, x0,
-                                    aa, ab, gam, bet, A, n, eta)  # fmt: skip
+                                    aa, ab, gam, bet, A, n, eta, etf)  # fmt: skip
         k4z, k4y, k4u, _ = mr_rates(z + h * k3z, y + h * k3y, u + h * k3u,
                                     xe, xde, v, c0a, c0b, k0, c1a, c1b, k1, x0,
-                                    aa, ab, gam, bet, A, n, eta)  # fmt: skip
+                                    aa, ab, gam, bet, A, n, eta, etf)  # fmt: skip
         z += h / 6.0 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z)
         y += h / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
         u += h / 6.0 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)

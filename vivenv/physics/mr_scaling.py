@@ -85,6 +85,7 @@ def _convert(p: MRDamperParams, length: float, time: float, force: float,
         k0=p.k0 * stiff, k1=p.k1 * stiff, alpha_a=p.alpha_a * stiff, alpha_b=p.alpha_b * stiff,
         x0=p.x0 / length if preload else 0.0, gamma=p.gamma * length**p.n,
         beta=p.beta * length**p.n, eta=p.eta * time, units="beam",
+        eta_fall=None if p.eta_fall is None else p.eta_fall * time,
     )  # fmt: skip
 
 
@@ -150,3 +151,19 @@ def dimensionless_mr(
 def default_scaling() -> MRScaling:
     """``dimensionless_mr()`` with its defaults: the damper of ``device="mr"`` environments."""
     return dimensionless_mr()
+
+
+@functools.lru_cache(maxsize=16)
+def _scaling_of(params: MRDamperParams) -> MRScaling:
+    return dimensionless_mr(params)
+
+
+def scaling_of(params: MRDamperParams | None) -> MRScaling:
+    """The env's scaling of the SI damper ``params``: ``dimensionless_mr(params)``, cached.
+
+    ``None`` and ``SPENCER_1997`` are ``default_scaling()`` (the same object):
+    an identified damper is scaled exactly as the published one is.
+    """
+    if params is None or params == SPENCER_1997:
+        return default_scaling()
+    return _scaling_of(params)
