@@ -1,5 +1,7 @@
 """Command line: ``vivenv {modes, simulate, compare, cylinder, stability, damper}``.
 
+``vivenv damper replay|fit``: the MR damper against a measured record (``vivenv.cli_damper``).
+
 Human-readable output by default, ``--json`` for machines. ``--set NAME=VALUE``
 (repeatable) overrides any ``SystemParams`` field (or ``CylinderParams``
 field for ``cylinder``).
@@ -184,6 +186,9 @@ def cmd_damper(args: argparse.Namespace) -> None:
     from .physics import mr_damper as mr
     from .physics.mr_scaling import dimensionless_mr
 
+    if args.stroke is None or args.frequency is None:
+        raise ValueError("the sinusoidal test needs --stroke and --frequency "
+                         "(or: vivenv damper replay|fit FILE)")  # fmt: skip
     stroke = V.positive("stroke", args.stroke)
     omega = V.positive("frequency", args.frequency)
     cycles = V.integer("cycles", args.cycles, 1, 1000)
@@ -274,9 +279,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("damper", help="sinusoidal test of a damper: peak force, energy per cycle")
     sp.add_argument("--device", choices=("mr", "viscous"), default="mr")
-    sp.add_argument("--stroke", type=float, required=True,
+    sp.add_argument("--stroke", type=float,
                     help="amplitude of x = stroke sin(frequency t): m, or span (--dimensionless)")
-    sp.add_argument("--frequency", type=float, required=True,
+    sp.add_argument("--frequency", type=float,
                     help="angular frequency: rad/s, or dimensionless (--dimensionless)")
     # dest: "command" is the subcommand's name in main()
     sp.add_argument("--command", dest="voltage", type=float, default=0.0,
@@ -287,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--samples", type=int, default=400, help="samples of the reported period")
     sp.add_argument("--json", action="store_true", help="machine-readable output, with arrays")
     sp.set_defaults(func=cmd_damper)
+    from .cli_damper import add_subcommands
+
+    add_subcommands(sp, _Parser)  # replay, fit: a measured record
     return ap
 
 

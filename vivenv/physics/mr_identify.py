@@ -113,7 +113,7 @@ class _Problem:
         self.fixed_lags = {} if fit_lags else dict(lags)
         self.free_lags = list(lags) if fit_lags else []
         margin = MAX_LAG if self.free_lags else None
-        part = shifted(record, lags["lag"], margin=margin)
+        part = shifted(record, lags["lag"], margin=margin, keep_start=True)
         self.mask = part.t >= part.t[0] + skip
         if np.count_nonzero(self.mask) < 2:
             raise ValueError(f"skip={skip!r} s leaves no samples of the window to fit")
@@ -131,7 +131,8 @@ class _Problem:
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = [], []
         for n in self.names:
-            lo.append(-1.0 if n == "beta" else -np.inf if n in _REAL else
+            # beta / gamma > -1: gamma + beta > 0 keeps z's saturation finite
+            lo.append(_FLOOR - 1.0 if n == "beta" else -np.inf if n in _REAL else
                       _FLOOR if n in _FLOORED else 0.0)  # fmt: skip
             hi.append(1.0 if n == "beta" else np.inf)
         # a dead time cannot be negative: the damper does not respond before the command
@@ -155,7 +156,7 @@ class _Problem:
         return self.start.replace(**fields), lags
 
     def _part(self, lags: dict[str, float]) -> Record:
-        return shifted(self.record, lags["lag"], margin=self.margin)
+        return shifted(self.record, lags["lag"], margin=self.margin, keep_start=True)
 
     def residual(self, theta: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
         params, lags = self.decode(theta)
@@ -219,7 +220,8 @@ def fit(
     skip = V.nonnegative("skip", skip)
     max_nfev = V.integer("max_nfev", max_nfev, 1, 100_000)
     tol = V.positive("tol", tol)
-    lags = {"lag": V.real("lag", lag), "command_lag": V.real("command_lag", command_lag)}
+    lags = {"lag": V.in_range("lag", lag, -MAX_LAG, MAX_LAG),
+            "command_lag": V.in_range("command_lag", command_lag, 0.0, MAX_LAG)}  # fmt: skip
     prob = _Problem(record, model, start_params(model, start), skip, lags,
                     V.boolean("fit_lags", fit_lags))  # fmt: skip
     t0 = time.perf_counter()

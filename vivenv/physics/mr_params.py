@@ -216,8 +216,7 @@ def params_from_dict(fields: Any, model: str | None = None) -> MRDamperParams:
     unknown = sorted(set(fields) - set(_FLOAT_FIELDS))
     if unknown:
         raise ValueError(f"unknown damper parameter(s) {unknown}; allowed: {list(_FLOAT_FIELDS)}")
-    optional = {"v_max"} | ({"eta_fall"} if model != MODELS[0] else set())
-    missing = [k for k in _FLOAT_FIELDS if k not in fields and k not in optional]
+    missing = [k for k in KERNEL_FIELDS[:-1] if k not in fields]
     if missing:
         raise ValueError(f"missing damper parameter(s) {missing}")
     for k, val in fields.items():
@@ -277,20 +276,26 @@ def _from_doc(doc: Any) -> tuple[MRDamperParams, dict[str, Any]]:
     return params_from_dict(doc["params"], doc.get("model", MODELS[0])), fit
 
 
-def resolve_params(spec: MRDamperParams | str | Path | None) -> MRDamperParams:
-    """The SI damper of ``spec``: None (``SPENCER_1997``), a ``PACKAGED`` name, a file or params."""
+def load_params(spec: MRDamperParams | str | Path | None) -> tuple[MRDamperParams, dict[str, Any]]:
+    """``(params, fit)`` of ``spec``: None (``SPENCER_1997``), a ``PACKAGED`` name, a file, or
+    an SI ``MRDamperParams``; ``fit`` is the file's record of what made it (else empty)."""
     if spec is None:
-        return SPENCER_1997
+        return SPENCER_1997, {}
     if isinstance(spec, MRDamperParams):
         if spec.units != "SI":
             raise ValueError(f"mr_params must be in SI units, got units={spec.units!r}")
-        return spec
+        return spec, {}
     if not isinstance(spec, (str, Path)):
         raise TypeError(f"mr_params must be None, a name {sorted(PACKAGED)}, a parameter "
                         f"file or an MRDamperParams, got {spec!r}")  # fmt: skip
     if str(spec) in PACKAGED:
         name = PACKAGED[str(spec)]
         if name is None:
-            return SPENCER_1997
-        return read_params(Path(__file__).parent / "data" / name)[0]
-    return read_params(spec)[0]
+            return SPENCER_1997, {}
+        return read_params(Path(__file__).parent / "data" / name)
+    return read_params(spec)
+
+
+def resolve_params(spec: MRDamperParams | str | Path | None) -> MRDamperParams:
+    """The SI damper of ``spec`` (``load_params``)."""
+    return load_params(spec)[0]

@@ -15,7 +15,11 @@ at the samples:
   step rather than a ramp one sample long;
 - the damper's states take RK4 sub-steps, as many per sample interval as the
   stiffness bound at the interval's larger speed asks for (the env's rule,
-  ``kernels_mr.n_substeps``): each interval is stable by construction;
+  ``kernels_mr.n_substeps``: each interval is stable by construction), and
+  at least ``MIN_SUBSTEPS``: at the record's low speeds the bound allows one
+  step per sample, stable but 0.8 % of the RMS force off at a velocity
+  reversal under full command (the kink of ``|x' - y'|``); four hold the
+  error within 0.15-0.3 % (0.02-0.03 % RMS) of an independent integration;
 - the damper starts at rest (``z = 0``, ``y = x[0]``: its internal spring
   relaxed) with the filtered command at ``v[0]``. That start is not the
   record's, so the first moments are a transient (``SKIP_S``).
@@ -60,6 +64,8 @@ GRID_TOLERANCE = 0.4
 #: Largest channel delay accepted (``shifted``, ``command_schedule``) [s]: 15
 #: samples of the shared record.
 MAX_LAG = 0.005
+#: Fewest RK4 sub-steps per sample interval (accuracy, module docstring).
+MIN_SUBSTEPS = 4
 #: Largest number of RK4 sub-steps in one sample interval (beyond it the
 #: record's speed or the parameters are far outside a damper's range).
 MAX_SUBSTEPS = 4000
@@ -270,7 +276,7 @@ def substep_counts(params: MRDamperParams, t: np.ndarray, xd: np.ndarray) -> np.
     if np.any(n > MAX_SUBSTEPS):
         raise ValueError(f"the record needs up to {int(n.max())} RK4 sub-steps per sample "
                          f"(> {MAX_SUBSTEPS}): parameters or speeds out of range")  # fmt: skip
-    return np.maximum(n, 1.0).astype(np.int64)
+    return np.maximum(n, MIN_SUBSTEPS).astype(np.int64)
 
 
 @njit(cache=True)
@@ -386,7 +392,8 @@ def score(model: np.ndarray, measured: np.ndarray) -> dict[str, float | int]:
     }
 
 
-def shifted(record: Record, lag: float, margin: float | None = None) -> Record:
+def shifted(record: Record, lag: float, margin: float | None = None,
+            keep_start: bool = False) -> Record:  # fmt: skip
     """The record with its stroke channels read ``lag`` seconds later, ``x(t + lag)``.
 
     ``lag > 0``: the displacement channel lags the force by ``lag`` (a
@@ -395,13 +402,16 @@ def shifted(record: Record, lag: float, margin: float | None = None) -> Record:
     the slope of its displacement samples, and an interpolant that couples
     them (Hermite) adds the difference back at every fractional shift.
     Samples whose shifted time leaves the record are dropped (``margin``,
-    default ``|lag|``, at each end).
+    default ``|lag|``, at each end); ``keep_start`` keeps the first ones
+    instead, with the first sample's stroke (inside the start-up transient
+    that fits and scores skip), so the replay starts where the record does.
     """
     lag = V.in_range("lag", lag, -MAX_LAG, MAX_LAG)
     margin = abs(lag) if margin is None else margin
     if margin == 0.0:
         return record
-    keep = np.flatnonzero((record.t >= record.t[0] + margin) & (record.t <= record.t[-1] - margin))
+    lo = record.t[0] + (0.0 if keep_start else margin)
+    keep = np.flatnonzero((record.t >= lo) & (record.t <= record.t[-1] - margin))
     if keep.size < 2 or record.t[keep[-1]] - record.t[keep[0]] < MIN_DURATION:
         raise ValueError(f"lag {lag!r} s leaves less than {MIN_DURATION} s of the record")
     part = record.rows(int(keep[0]), int(keep[-1]) + 1)
