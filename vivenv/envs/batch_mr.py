@@ -34,7 +34,7 @@ from numba import njit
 from .._numba_cache import drop_stale
 from ..physics import kernels as K
 from ..physics import kernels_mr as KM
-from ..physics.mr_scaling import default_scaling
+from ..physics.mr_scaling import scaling_of
 from . import batch as BT
 from . import config as C
 
@@ -165,7 +165,8 @@ class MRBatchState(BT.BatchState):
     """``BatchState`` with the MR damper (module docstring); same interface.
 
     Extra attributes: ``mr_params`` (the damper in beam units,
-    ``mr_scaling.default_scaling().params``), ``MR`` (B, 3) the damper states
+    ``mr_scaling.scaling_of(config.mr_params).params``: the published damper
+    by default), ``MR`` (B, 3) the damper states
     ``(z, y, u_f)`` and ``maux`` (B, 4) its outputs (``MX_*``).
     """
 
@@ -173,7 +174,7 @@ class MRBatchState(BT.BatchState):
         super().__init__(config, n, speeds)
         self.soa = False  # the MR step is row by row (module docstring)
         self.tiles = None
-        self.mr_params = default_scaling().params
+        self.mr_params = scaling_of(config.mr_params).params
         self.p = KM.kernel_params(self.mr_params)
         ns = self.sim.asm.n_state
         self.MR = np.zeros((n, KM.N_MR))

@@ -239,7 +239,14 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     measured force over the device's force capacity); ``info`` adds
     ``command``, ``damper_force``, ``filtered_command`` and
     ``mean_damper_force`` (``damping`` and ``force`` are 0). Batched copies
-    are stepped row by row (not in SoA tiles).
+    are stepped row by row (not in SoA tiles). ``mr_params`` (None: the
+    published damper, Spencer et al. 1997) takes another damper: a
+    parameter file of ``vivenv damper fit`` (SI), a packaged name
+    (``"identified-bouc-wen"``, ``"identified-bouc-wen-asym"``: identified
+    on a measured record, ``docs/model.md`` 9.7) or an SI ``MRDamperParams``;
+    it is scaled to the beam as the published one is (``mr_scaling``).
+    ``mr_model`` ("bouc-wen" | "bouc-wen-asym"), if given, must be the
+    model of that damper.
 
     In fresh processes (e.g. SB3's ``SubprocVecEnv`` workers) use the id
     ``"vivenv:vivenv/BeamTMD-v0"``: gymnasium then imports vivenv, which
@@ -294,6 +301,8 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         stiffness_map: str = "log",
         k_rate: float | None = K_RATE,
         device: str = "viscous",
+        mr_model: str | None = None,
+        mr_params: Any = None,
     ) -> None:
         self._settings = dict(
             control=control, absorber=absorber, control_dt=control_dt, observation=observation,
@@ -304,6 +313,8 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         self._settings.update(k_min=k_min, k_max=k_max, stiffness_map=stiffness_map, k_rate=k_rate)
         if device != "viscous":  # only then: the settings of a viscous env stay as they were
             self._settings["device"] = device
+        if mr_model is not None or mr_params is not None:  # device="mr": the damper
+            self._settings.update(mr_model=mr_model, mr_params=mr_params)
         cfg = _core.make_config(params=params, flow_speed=flow_speed, **self._settings)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(

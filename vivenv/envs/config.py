@@ -133,6 +133,8 @@ class EnvConfig:
     stiffness_map: str = "log"
     k_rate: float | None = S.K_RATE
     device: str = "viscous"
+    # device="mr": the damper in SI (``physics.mr_params.MRDamperParams``); None otherwise.
+    mr_params: Any = None
 
     @property
     def tmd(self) -> bool:
@@ -222,10 +224,13 @@ def make_config(
     stiffness_map: str = "log",
     k_rate: float | None = S.K_RATE,
     device: str = "viscous",
+    mr_model: str | None = None,
+    mr_params: Any = None,
 ) -> EnvConfig:
     """Validate the environment's keyword arguments (ValueError / TypeError)."""
     p = _resolve_params(params, absorber)
     V.choice("device", device, DEVICES)
+    mr_si = _mr_damper(device, mr_model, mr_params)
     V.choice("control", control, CONTROL_MODES)
     V.choice("observation", observation, OBSERVATION_MODES)
     if not isinstance(include_flow_speed, (bool, np.bool_)):
@@ -255,7 +260,7 @@ def make_config(
             )
         h_max = min(h_max, h_k)
     if device == "mr":
-        h_max, dt = _mr_step_limit(p, control, dt)
+        h_max, dt = _mr_step_limit(p, control, dt, mr_si)
     dt_used, n_sub = _resolve_dt(control_dt, dt, h_max)
     if n_sub > MAX_SUB_STEPS:
         raise ValueError(
@@ -287,22 +292,39 @@ def make_config(
         stiffness_map=kc[2],
         k_rate=kc[3],
         device=device,
+        mr_params=mr_si,
     )
 
 
-def _mr_step_limit(p: SystemParams, control: str, dt: float | None) -> tuple[float, float | None]:
+def _mr_damper(device: str, model: str | None, spec: Any) -> Any:
+    """The MR damper (SI) of ``mr_model`` / ``mr_params`` (``mr_params.resolve_params``)."""
+    from ..physics.mr_params import MODELS, resolve_params
+
+    if device != "mr":
+        if model is not None or spec is not None:
+            raise ValueError(f"mr_model / mr_params need device='mr', got device={device!r}")
+        return None
+    damper = resolve_params(spec)
+    if model is not None and V.choice("mr_model", model, MODELS) != damper.model:
+        raise ValueError(f"mr_model={model!r} but mr_params is a {damper.model!r} damper")
+    return damper
+
+
+def _mr_step_limit(
+    p: SystemParams, control: str, dt: float | None, damper: Any = None
+) -> tuple[float, float | None]:
     """Step limit of the MR damper's explicit coupling, and the step to resolve.
 
     The default ``dt`` (``ENV_DT``) means the device's own default: the
     largest step within the limit that divides ``control_dt`` (``dt=None``).
     """
-    from ..physics.mr_scaling import default_scaling
+    from ..physics.mr_scaling import scaling_of
 
     if control != "semi-active":
         raise ValueError(f"device='mr' needs control='semi-active', got control={control!r}")
     if p.absorber != "tmd":
         raise ValueError(f"device='mr' needs an absorber, got absorber={p.absorber!r}")
-    mr = default_scaling().params
+    mr = scaling_of(damper).params
     c1_top = mr.coefficients(mr.v_max)[2]
     return absorber_step_limit(p, MR_COUPLING_FACTOR * c1_top), (None if dt == ENV_DT else dt)
 
@@ -332,10 +354,10 @@ def observation_layout(cfg: EnvConfig, asm: Assembled) -> tuple[tuple[str, ...],
         names.append("k_action")  # the applied spring as an action (it is state under k_rate)
         scale.append(1.0)
     if cfg.device == "mr":
-        from ..physics.mr_scaling import default_scaling
+        from ..physics.mr_scaling import scaling_of
 
         names.append("damper_force")  # measured MR force (a load cell), last
-        scale.append(default_scaling().force_capacity)
+        scale.append(scaling_of(cfg.mr_params).force_capacity)
     return tuple(names), np.array(scale, dtype=np.float64)
 
 
@@ -420,18 +442,18 @@ def command_of_action(a, v_max):
 
 def action_to_command(cfg: EnvConfig, a):
     """MR command [V] of action ``a`` (clipped to [-1, 1]; scalar or array; ``device="mr"``)."""
-    from ..physics.mr_scaling import default_scaling
+    from ..physics.mr_scaling import scaling_of
 
     a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
-    v = command_of_action(a, default_scaling().params.v_max)
+    v = command_of_action(a, scaling_of(cfg.mr_params).params.v_max)
     return float(v) if v.ndim == 0 else v
 
 
 def command_to_action(cfg: EnvConfig, v):
     """Action giving MR command ``v`` [V] (clipped to [-1, 1]; scalar or array)."""
-    from ..physics.mr_scaling import default_scaling
+    from ..physics.mr_scaling import scaling_of
 
-    v_max = default_scaling().params.v_max
+    v_max = scaling_of(cfg.mr_params).params.v_max
     a = np.clip(2.0 * np.asarray(v, dtype=np.float64) / v_max - 1.0, -1.0, 1.0)
     return float(a) if a.ndim == 0 else a
 
