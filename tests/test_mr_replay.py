@@ -152,7 +152,7 @@ def test_velocity_from_the_displacement_when_the_record_has_none(tmp_path):
 
 def test_the_published_damper_on_the_full_record():
     """The issue's independent check: NRMSE about 0.25 (correlation about 0.97)."""
-    from experiments.mr_identification import find_record
+    from experiments.mr_replay import find_record
 
     full = find_record()
     if full is None:

@@ -12,7 +12,7 @@ files with the delays fitted are the package's ``identified-*`` damper sets
 (``vivenv/physics/data``; made by the command in each file); the run checks
 that it reproduces them bit for bit.
 
-Run: ``python -m experiments.mr_identification [--quick] [--out DIR]``.
+Run: ``python -m experiments.mr_replay [--quick] [--out DIR]``.
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def record_path(args: Args) -> Path:
         return path if path.is_absolute() else REPO_ROOT / path
     found = find_record()
     if found is None:
-        raise SystemExit(f"mr_identification: no record; set ${RECORD_ENV} or --record FILE")
+        raise SystemExit(f"mr_replay: no record; set ${RECORD_ENV} or --record FILE")
     return found
 
 
