@@ -1,224 +1,246 @@
-"""Controllers by name: the names the evaluation command line accepts."""
+"""The controller table: every controller name, who builds it, what it needs.
+
+One ``ControllerSpec`` per name, in the spirit of Gymnasium's
+``register(id, entry_point="package.module:attr", kwargs=...)``: the builder
+is named by a string and imported only when a controller is built
+(``resolve``), so the table itself imports nothing heavy. Each family of
+laws declares its own entries where it lives (``agents/control/__init__.py``,
+``agents/references/__init__.py``); ``import agents`` loads both packages, so
+the table is complete before any lookup (``docs/design.md``).
+
+This module is the bottom floor of the agents wing: it imports nothing
+from ``agents``. A builder is ``build(b: Build, **spec.kwargs) ->
+Controller``; ``make_controller`` checks the tuned constants, resolves the
+entry point, builds and names the controller. A name that is not in the
+table but a folder is a run directory (a trained policy, loaded by
+``POLICY_LOADER``).
+
+Derived views, computed from the table when read: ``CLASSICAL`` (the viscous
+names: laws and references, table order), ``NEEDS_TUNING``, ``REFERENCES``,
+``OPTIMAL`` (the LQG family: name -> (mode, scheduled)), ``MR_CONTROLLERS``,
+``MR_NEEDS_TUNING``, ``KNOWN`` (every name) and ``VISCOUS_COUNTERPART``.
+"""
 
 from __future__ import annotations
 
+import importlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from vivenv import SystemParams
+from vivenv.physics.tmd import tuned_device
 
-from . import kc_laws
-from .controllers import (
-    Controller,
-    Groundhook,
-    ScheduledDamping,
-    ScheduledGroundhook,
-    VelocityFeedback,
-    no_absorber,
-    passive,
-)
-from .tuning import tuned_device
+#: What a controller drives (``ControllerSpec.control_class``).
+CONTROL_CLASSES = ("passive", "semi-active", "semi-active-kc", "active")
+DEVICES = ("viscous", "mr")
+#: Builds the trained policy of a run directory (``config.yaml`` and ``model.zip``).
+POLICY_LOADER = "agents.control.policy:PolicyController.load"
 
-#: Names of the classical controllers, in table order.
-CLASSICAL = (
-    "none",
-    "passive",
-    "den-hartog",
-    "best-passive",
-    "best-passive-kc",
-    "groundhook-velocity",
-    "groundhook-displacement",
-    "groundhook-velocity-continuous",
-    "groundhook-displacement-continuous",
-    "groundhook-hybrid",
-    "velocity-feedback",
-    "passive-scheduled",
-    "groundhook-hybrid-scheduled",
-    "passive-kc-scheduled",
-    "kc-retuning",
-)
-#: Names whose constants come from ``tuning.optimise_baselines``.
-NEEDS_TUNING = frozenset(
-    {
-        "best-passive",
-        "best-passive-kc",
-        "groundhook-velocity-continuous",
-        "groundhook-displacement-continuous",
-        "groundhook-hybrid",
-        "velocity-feedback",
-        "passive-scheduled",
-        "groundhook-hybrid-scheduled",
-        "passive-kc-scheduled",
-        "kc-retuning",
-    }
-)
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """One entry of the controller table.
+
+    Attributes
+    ----------
+    name : str
+        The name the command line and ``make_controller`` accept.
+    entry_point : str
+        ``"package.module:attr"`` of the builder, ``build(b: Build, **kwargs)``.
+    kwargs : mapping
+        Fixed keyword arguments of the builder.
+    needs_tuning : bool
+        Whether the builder needs tuned constants (``agents.evaluation.tuning``).
+    constants_of : str or None
+        Whose tuned constants it needs, if not its own (the references start from
+        a tuned law's).
+    tuner : str or None
+        Entry point of the tuner of its constants (``agents.evaluation.tuners``):
+        ``tuner(device, settings, done) -> constants``; implies ``needs_tuning``.
+    control_class : str
+        What it drives: "passive" (a fixed absorber), "semi-active" (the damping),
+        "semi-active-kc" (spring and damping) or "active" (a force).
+    device : str
+        The damper: "viscous" or "mr" (the magnetorheological damper).
+    reference : bool
+        A reference on the true model and state (not deployable).
+    counterpart : str or None
+        For an MR law, the viscous law it is compared with (the two-device table).
+    """
+
+    name: str
+    entry_point: str
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    needs_tuning: bool = False
+    constants_of: str | None = None
+    tuner: str | None = None
+    control_class: str = "semi-active"
+    device: str = "viscous"
+    reference: bool = False
+    counterpart: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.name or any(ch.isspace() for ch in self.name) or "/" in self.name:
+            raise ValueError(f"name must be a non-empty word without '/', got {self.name!r}")
+        for what, point in (("entry_point", self.entry_point), ("tuner", self.tuner)):
+            if point is not None and (point.count(":") != 1 or not all(point.split(":"))):
+                raise ValueError(f"{self.name}: {what} must be 'package.module:attr', "
+                                 f"got {point!r}")  # fmt: skip
+        if self.control_class not in CONTROL_CLASSES:
+            raise ValueError(f"{self.name}: control_class must be one of {CONTROL_CLASSES}, "
+                             f"got {self.control_class!r}")  # fmt: skip
+        if self.device not in DEVICES:
+            raise ValueError(f"{self.name}: device must be one of {DEVICES}, got {self.device!r}")
+        if (self.tuner or self.constants_of) and not self.needs_tuning:
+            raise ValueError(f"{self.name}: a tuner or constants_of implies needs_tuning=True")
+        object.__setattr__(self, "kwargs", MappingProxyType(dict(self.kwargs)))
+
+    @property
+    def tuned_name(self) -> str:
+        """The entry of the tuned constants the builder reads."""
+        return self.constants_of or self.name
+
+
+@dataclass(frozen=True)
+class Build:
+    """What a builder gets besides its spec's ``kwargs``.
+
+    Attributes
+    ----------
+    name : str
+        The controller's name.
+    base : SystemParams
+        The beam and flow (the plant; its absorber is the seed's).
+    device : SystemParams
+        The design device the laws drive: ``tuned_device(base)``.
+    constants : mapping
+        The tuned constants of ``spec.tuned_name`` ({} if it needs none).
+    tuned : mapping
+        Every tuned constant (a reference builds its warm-start law from them).
+    """
+
+    name: str
+    base: SystemParams
+    device: SystemParams
+    constants: Mapping[str, Any]
+    tuned: Mapping[str, Any]
+
+
+#: The table: name -> spec, in registration order.
+_TABLE: dict[str, ControllerSpec] = {}
+
+
+def register(spec: ControllerSpec) -> ControllerSpec:
+    """Add ``spec`` to the table; a name already there is refused (ValueError)."""
+    if spec.name in _TABLE:
+        raise ValueError(f"controller {spec.name!r} is already registered "
+                         f"(by {_TABLE[spec.name].entry_point})")  # fmt: skip
+    _TABLE[spec.name] = spec
+    return spec
+
+
+def unregister(name: str) -> ControllerSpec:
+    """Remove ``name`` from the table (tests that add a toy law); its spec."""
+    if name not in _TABLE:
+        raise ValueError(unknown_message(name))
+    return _TABLE.pop(name)
+
+
+def names(device: str | None = None) -> tuple[str, ...]:
+    """The names in the table (of ``device`` only, if given), in table order."""
+    return tuple(s.name for s in specs(device))
+
+
+def specs(device: str | None = None) -> tuple[ControllerSpec, ...]:
+    """The specs in table order (of ``device`` only, if given)."""
+    return tuple(s for s in _TABLE.values() if device is None or s.device == device)
+
+
+def known(name: str) -> bool:
+    """Whether ``name`` is in the table."""
+    return name in _TABLE
+
+
+def spec(name: str) -> ControllerSpec:
+    """The spec of ``name``; ValueError listing the table if it is not there."""
+    try:
+        return _TABLE[name]
+    except KeyError:
+        raise ValueError(unknown_message(name)) from None
+
+
+def unknown_message(name: str) -> str:
+    """The one-line error of an unknown controller name: what the table holds."""
+    return f"unknown controller {name!r}: not one of {', '.join(_TABLE)} nor a run directory"
+
+
+def resolve(entry_point: str) -> Any:
+    """The object ``"package.module:attr.attr"`` names (the module imported now)."""
+    module, _, attr = entry_point.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
 
 
 def make_controller(
-    name: str, tuned: dict[str, Any] | None = None, base: SystemParams | None = None
+    name: str, tuned: Mapping[str, Any] | None = None, base: SystemParams | None = None
 ) -> Any:
     """The controller called ``name``, or the trained policy in run directory ``name``.
 
     Parameters
     ----------
     name : str
-        One of ``CLASSICAL`` or a path to a run directory (``config.yaml`` and
-        ``model.zip`` inside).
-    tuned : dict, optional
-        Output of ``tuning.load_or_optimise``; required for ``NEEDS_TUNING``.
+        A name of the table (``names()``) or a path to a run directory
+        (``config.yaml`` and ``model.zip`` inside).
+    tuned : mapping, optional
+        Output of ``agents.evaluation.tuning.load_or_optimise``; required for
+        the specs with ``needs_tuning``.
     base : SystemParams, optional
         The beam and flow (default ``SystemParams()``, the seed's absorber).
     """
-    base = base or SystemParams()
-    if name not in CLASSICAL:
+    if name not in _TABLE:
         if Path(name).is_dir():
-            from .policy import PolicyController
+            return resolve(POLICY_LOADER)(name)
+        raise ValueError(unknown_message(name))
+    s = _TABLE[name]
+    if s.needs_tuning and (tuned is None or s.tuned_name not in tuned):
+        where = "" if s.device == "viscous" else f", device={s.device!r}"
+        raise ValueError(f"controller {name!r} needs tuned constants "
+                         f"(agents.evaluation.tuning{where})")  # fmt: skip
+    base = base or SystemParams()
+    tuned = tuned or {}
+    b = Build(name, base, tuned_device(base), tuned.get(s.tuned_name, {}), tuned)
+    controller = resolve(s.entry_point)(b, **s.kwargs)
+    controller.name = name
+    return controller
 
-            return PolicyController.load(name)
-        raise ValueError(f"unknown controller {name!r}: not one of {CLASSICAL} nor a run directory")
-    if name in NEEDS_TUNING and (tuned is None or name not in tuned):
-        raise ValueError(f"controller {name!r} needs tuned constants (agents.tuning)")
-    dev = tuned_device(base)
-    t = (tuned or {}).get(name, {})
-    builders: dict[str, Any] = {
-        "none": lambda: no_absorber(base),
-        "passive": lambda: passive("passive", base),
-        "den-hartog": lambda: passive("den-hartog", dev),
-        "best-passive": lambda: passive("best-passive", dev.replace(c=t["c"])),
-        "best-passive-kc": lambda: passive("best-passive-kc", dev.replace(k=t["k"], c=t["c"])),
-        "groundhook-velocity": lambda: Groundhook("velocity", False, dev),
-        "groundhook-displacement": lambda: Groundhook("displacement", False, dev),
-        "groundhook-velocity-continuous": lambda: Groundhook("velocity", True, dev, t["gain"]),
-        "groundhook-displacement-continuous": lambda: Groundhook(
-            "displacement", True, dev, t["gain"]
-        ),
-        "groundhook-hybrid": lambda: Groundhook("hybrid", False, dev, angle=t["angle"]),
-        "velocity-feedback": lambda: VelocityFeedback(dev, t["gain"]),
-        "passive-scheduled": lambda: ScheduledDamping(dev, t["speeds"], t["c"]),
-        "groundhook-hybrid-scheduled": lambda: ScheduledGroundhook(dev, t["speeds"], t["angle"]),
-        # the variable-stiffness absorber (control="semi-active-kc")
-        "passive-kc-scheduled": lambda: kc_laws.make("passive-kc-scheduled", dev, t),
-        "kc-retuning": lambda: kc_laws.make("kc-retuning", dev, t),
+
+def _views() -> dict[str, Any]:
+    viscous, mr = specs("viscous"), specs("mr")
+    return {
+        "CLASSICAL": tuple(s.name for s in viscous),
+        "NEEDS_TUNING": frozenset(s.name for s in viscous if s.needs_tuning),
+        "REFERENCES": tuple(s.name for s in viscous if s.reference),
+        "OPTIMAL": {s.name: (s.kwargs["mode"], s.kwargs["scheduled"]) for s in viscous
+                    if s.entry_point == "agents.control.lqg:build"},  # fmt: skip
+        "MR_CONTROLLERS": tuple(s.name for s in mr),
+        "MR_NEEDS_TUNING": frozenset(s.name for s in mr if s.needs_tuning),
+        "KNOWN": names("viscous") + names("mr"),
+        "VISCOUS_COUNTERPART": {s.name: s.counterpart for s in mr if s.counterpart},
     }
-    controller: Controller = builders[name]()
-    controller.name = name
-    return controller
 
 
-# --- Optimal classical laws (agents.lqg): LQG and clipped-optimal on the linearised
-# model, designed at u = 1 or scheduled on the observed flow speed; no tuned constants.
-OPTIMAL = {
-    "lqg": ("active", False),
-    "lqg-scheduled": ("active", True),
-    "clipped-optimal": ("clipped", False),
-    "clipped-optimal-continuous": ("continuous", False),
-    "clipped-optimal-scheduled": ("clipped", True),
-    "clipped-optimal-continuous-scheduled": ("continuous", True),
-}
-CLASSICAL = CLASSICAL + tuple(OPTIMAL)
-_make_classical = make_controller
+_VIEWS = ("CLASSICAL", "NEEDS_TUNING", "REFERENCES", "OPTIMAL", "MR_CONTROLLERS",
+          "MR_NEEDS_TUNING", "KNOWN", "VISCOUS_COUNTERPART")  # fmt: skip
 
 
-def make_controller(  # noqa: F811 (extends the builders above with OPTIMAL)
-    name: str, tuned: dict[str, Any] | None = None, base: SystemParams | None = None
-) -> Any:
-    """``make_controller`` above, plus the laws of ``OPTIMAL`` (``agents.lqg.LQG``)."""
-    if name in OPTIMAL:
-        from .lqg import LQG
-
-        mode, scheduled = OPTIMAL[name]
-        return LQG(tuned_device(base or SystemParams()), mode, scheduled)
-    return _make_classical(name, tuned, base)
-
-
-# --- References (agents.references): the true model and state, not deployable. They
-# start from the tuned scheduled hybrid law, so they need the tuned constants too.
-REFERENCES = ("optimal", "mpc")
-CLASSICAL = CLASSICAL + REFERENCES
-NEEDS_TUNING = NEEDS_TUNING | frozenset(REFERENCES)
-_make_non_reference = make_controller
-
-
-def make_controller(  # noqa: F811 (extends the builders above with REFERENCES)
-    name: str, tuned: dict[str, Any] | None = None, base: SystemParams | None = None
-) -> Any:
-    """``make_controller`` above, plus the references of ``REFERENCES``."""
-    if name in REFERENCES:
-        from .reference_cache import ReferenceCache
-        from .references import MPC, WARM_START_LAW, MPCSettings, Optimal, OptimalSettings
-
-        if tuned is None or WARM_START_LAW not in tuned:
-            raise ValueError(f"controller {name!r} needs tuned constants (agents.tuning)")
-        law = _make_non_reference(WARM_START_LAW, tuned, base)
-        mpc = MPC(law, MPCSettings(), ReferenceCache())
-        if name == "optimal":  # starts from the better of the law and mpc, per episode
-            return Optimal(law, OptimalSettings(), ReferenceCache(), mpc)
-        return mpc
-    return _make_non_reference(name, tuned, base)
-# --- Laws for the MR damper (agents.mr_laws, device="mr"): a separate list, so the
-# viscous comparison (CLASSICAL) is unchanged; ``agents.evaluate --device mr`` runs them.
-MR_CONTROLLERS = (
-    "mr-passive-off",
-    "mr-passive-on",
-    "mr-best-constant",
-    "mr-groundhook-velocity",
-    "mr-groundhook-displacement",
-    "mr-groundhook-velocity-continuous",
-    "mr-groundhook-displacement-continuous",
-    "mr-energy",
-    "mr-clipped-optimal",
-    "mr-clipped-optimal-continuous",
-    "mr-lyapunov",
-)
-#: MR laws whose constants come from ``tuning.optimise_baselines(..., device="mr")``.
-MR_NEEDS_TUNING = frozenset(
-    {"mr-best-constant", "mr-groundhook-velocity-continuous",
-     "mr-groundhook-displacement-continuous"}
-)  # fmt: skip
-#: Every name ``make_controller`` knows.
-KNOWN = CLASSICAL + MR_CONTROLLERS
-#: The viscous law each MR law is the counterpart of (the README's two-device table).
-VISCOUS_COUNTERPART = {
-    "mr-best-constant": "best-passive",
-    "mr-groundhook-velocity": "groundhook-velocity",
-    "mr-groundhook-displacement": "groundhook-displacement",
-    "mr-groundhook-velocity-continuous": "groundhook-velocity-continuous",
-    "mr-groundhook-displacement-continuous": "groundhook-displacement-continuous",
-    "mr-clipped-optimal": "clipped-optimal",
-    "mr-clipped-optimal-continuous": "clipped-optimal-continuous",
-}
-_make_viscous = make_controller
-
-
-def make_controller(  # noqa: F811 (extends the builders above with MR_CONTROLLERS)
-    name: str, tuned: dict[str, Any] | None = None, base: SystemParams | None = None
-) -> Any:
-    """``make_controller`` above, plus the MR laws of ``MR_CONTROLLERS`` (``agents.mr_laws``)."""
-    if name not in MR_CONTROLLERS:
-        return _make_viscous(name, tuned, base)
-    from vivenv.physics.mr_scaling import default_scaling
-
-    from .mr_laws import ConstantCommand, MaxDissipation, MRClippedOptimal, MRGroundhook
-
-    if name in MR_NEEDS_TUNING and (tuned is None or name not in tuned):
-        raise ValueError(f"controller {name!r} needs tuned constants (agents.tuning, device='mr')")
-    dev = tuned_device(base or SystemParams())
-    t = (tuned or {}).get(name, {})
-    builders: dict[str, Any] = {
-        "mr-passive-off": lambda: ConstantCommand(name, dev, 0.0),
-        "mr-passive-on": lambda: ConstantCommand(name, dev, default_scaling().params.v_max),
-        "mr-best-constant": lambda: ConstantCommand(name, dev, t["v"]),
-        "mr-groundhook-velocity": lambda: MRGroundhook("velocity", False, dev),
-        "mr-groundhook-displacement": lambda: MRGroundhook("displacement", False, dev),
-        "mr-groundhook-velocity-continuous": lambda: MRGroundhook("velocity", True, dev,
-                                                                  t["gain"]),
-        "mr-groundhook-displacement-continuous": lambda: MRGroundhook("displacement", True, dev,
-                                                                      t["gain"]),
-        "mr-energy": lambda: MaxDissipation(dev),
-        "mr-clipped-optimal": lambda: MRClippedOptimal(dev, "clipped"),
-        "mr-clipped-optimal-continuous": lambda: MRClippedOptimal(dev, "continuous"),
-        "mr-lyapunov": lambda: MRClippedOptimal(dev, "lyapunov"),
-    }  # fmt: skip
-    controller = builders[name]()
-    controller.name = name
-    return controller
+def __getattr__(attr: str) -> Any:
+    # The views are read from the table when asked for, so a family that registers
+    # later (or a test's toy law) is in them.
+    if attr in _VIEWS:
+        return _views()[attr]
+    raise AttributeError(f"module {__name__!r} has no attribute {attr!r}")

@@ -21,10 +21,11 @@ import statistics
 import time
 from dataclasses import asdict
 
-from agents.references import MPC, WARM_START_LAW, MPCSettings
+from agents.references.mpc import MPC, MPCSettings
+from agents.references import WARM_START_LAW
 from agents.registry import make_controller
-from agents.rollout import DEFAULT_SPEEDS, EvalSettings, mean_rms, rollout
-from agents.tuning import lookup
+from agents.evaluation.rollout import DEFAULT_SPEEDS, EvalSettings, mean_rms, rollout
+from agents.evaluation.tuning import lookup
 
 WARMUP_STEPS = 5
 

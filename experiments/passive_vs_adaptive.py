@@ -71,7 +71,7 @@ def _style(name: str) -> dict[str, Any]:
 
 def cached_tuning(settings: Any) -> dict[str, Any]:
     """The agents' tuned constants for ``settings`` if their cache has them (read only)."""
-    from agents.tuning import DEFAULT_CACHE, cache_key
+    from agents.evaluation.tuning import DEFAULT_CACHE, cache_key
 
     if not DEFAULT_CACHE.is_file():
         return {}
@@ -90,9 +90,9 @@ def own_evaluation(quick: bool) -> dict[str, Any]:
     exists. ``quick``: a seconds-long smoke test (two speeds, 20 control
     steps), not a result. Never writes into ``agents/``.
     """
-    from agents.evaluate import DEFAULT_POLICY
+    from agents.evaluation.command import DEFAULT_POLICY
     from agents.registry import CLASSICAL, make_controller
-    from agents.rollout import EvalSettings, mean_rms, rollout
+    from agents.evaluation.rollout import EvalSettings, mean_rms, rollout
 
     if quick:
         settings = EvalSettings(speeds=(0.9, 1.1), episodes=1, warmup=2.0, n_steps=20, skip=5)

@@ -14,16 +14,14 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from agents import evaluate, registry, tuning
-from agents.cli import UsageError
-from agents.controllers import (
-    Groundhook,
-    ScheduledDamping,
-    VelocityFeedback,
-    damping_to_action,
-    env_info,
-)
-from agents.rollout import EvalSettings, _Accumulator, _rows, mean_rms, rollout
+from agents import registry
+from agents.common.cli import UsageError
+from agents.control.base import damping_to_action, env_info
+from agents.control.groundhook import Groundhook, ScheduledDamping, VelocityFeedback
+from agents.evaluation import command as evaluate
+from agents.evaluation import lineup, tuners, tuning
+from agents.evaluation import report as ev_report
+from agents.evaluation.rollout import EvalSettings, _Accumulator, _rows, mean_rms, rollout
 from vivenv import SystemParams
 from vivenv.envs.beam_tmd import BeamTMDEnv
 from vivenv.physics import linear, tmd
@@ -306,25 +304,25 @@ def test_a_controller_forced_to_fail_reports_inf(tmp_path, capsys) -> None:
         "den-hartog": rollout(registry.make_controller("den-hartog"), failing),
     }
     info = {name: {"name": name, "law": "passive"} for name in results}
-    report = {"controllers": evaluate.summarise(results, info)}
+    report = {"controllers": ev_report.summarise(results, info)}
     bad, ok = report["controllers"]["den-hartog"], report["controllers"]["best-passive"]
     assert [r["failed"] for r in bad["rows"]] == [1, 1]
     assert all(r["rms"] == math.inf for r in bad["rows"])
     assert bad["mean_rms"] == bad["worst_rms"] == math.inf and bad["failed"] == 2
     assert bad["n_worse_than_none"] == 2 and math.isfinite(ok["mean_rms"])
-    evaluate.write_outputs(report, tmp_path)  # JSON and the plot cope with inf
+    ev_report.write_outputs(report, tmp_path)  # JSON and the plot cope with inf
     saved = json.loads((tmp_path / "results.json").read_text())["controllers"]
     assert saved["den-hartog"]["mean_rms"] == math.inf
-    evaluate.print_table(report)
+    ev_report.print_table(report)
     line = next(x for x in capsys.readouterr().out.splitlines() if "den-hartog" in x)
     assert "inf" in line and "2/2" in line
 
 
 # ------------------------------------------------------------------ tuning
 def test_search_finds_a_scalar_minimum() -> None:
-    x, f = tuning._search(lambda c: (math.log(c) - math.log(3.0)) ** 2, *tuning.LOG_C_RANGE)
+    x, f = tuners._search(lambda c: (math.log(c) - math.log(3.0)) ** 2, *tuners.LOG_C_RANGE)
     assert x == pytest.approx(3.0, rel=0.03) and f < 1e-3
-    x, _ = tuning._search(lambda a: abs(a - 55.0), *tuning.HYBRID_ANGLE_RANGE, log_scale=False)
+    x, _ = tuners._search(lambda a: abs(a - 55.0), *tuners.HYBRID_ANGLE_RANGE, log_scale=False)
     assert x == pytest.approx(55.0, abs=0.1)
 
 
@@ -353,7 +351,7 @@ def test_physics_fingerprint_follows_the_dynamics_only(monkeypatch) -> None:
     h = tuning.physics_fingerprint()
     assert h == tuning.cache_key(TINY)["physics_fingerprint"]
     # the same bits in a fresh process (no state leaks into the fingerprint)
-    code = "from agents import tuning; print(tuning.physics_fingerprint())"
+    code = "from agents.evaluation import tuning; print(tuning.physics_fingerprint())"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=Path(__file__).parents[1])  # fmt: skip
     assert out.stdout.strip() == h
@@ -443,7 +441,7 @@ def test_evaluate_two_speed_grid(tmp_path, monkeypatch, capsys) -> None:
 
 # ---------------------------------------------------------------- training
 def test_config_loading_and_overrides(tmp_path) -> None:
-    from agents import train
+    from agents.training import command as train
 
     cfg = train.load_config("ppo", "vivenv/BeamTMD-v0")
     assert cfg["policy_kwargs"]["activation_fn"] == "tanh" and "hyperparams" in cfg
@@ -460,7 +458,9 @@ def test_config_loading_and_overrides(tmp_path) -> None:
 
 
 def test_tiny_training_run_saves_reloads_and_evaluates(tmp_path) -> None:
-    from agents import policy, rundir, train
+    from agents.control import policy
+    from agents.training import command as train
+    from agents.training import rundir
 
     argv = ["--algo", "ppo", "--seed", "3", "--total-timesteps", "256", "--n-envs", "2",
             "-p", "n_steps=64", "batch_size=64", "n_epochs=1", "-s", "max_episode_steps=100",
@@ -499,8 +499,8 @@ def test_tiny_training_run_saves_reloads_and_evaluates(tmp_path) -> None:
 
 
 def test_training_is_seeded(tmp_path) -> None:
-    from agents import train
-    from agents.policy import PolicyController
+    from agents.control.policy import PolicyController
+    from agents.training import command as train
 
     def run(name: str) -> np.ndarray:
         argv = ["--seed", "5", "--total-timesteps", "128", "--n-envs", "2", "-p", "n_steps=64",
@@ -515,7 +515,7 @@ def test_training_is_seeded(tmp_path) -> None:
 
 
 def test_seeds_trains_one_run_per_seed(tmp_path) -> None:
-    from agents import train
+    from agents.training import command as train
 
     argv = ["--seeds", "3", "4", "--total-timesteps", "64", "--n-envs", "2", "-p", "n_steps=32",
             "batch_size=32", "n_epochs=1", "-s", "max_episode_steps=20",
@@ -540,9 +540,10 @@ def test_seeds_trains_one_run_per_seed(tmp_path) -> None:
 
 
 def test_from_run_applies_overrides_and_rejects_what_the_run_fixes() -> None:
-    from agents import policy, train
+    from agents.control import policy
+    from agents.training import command as train
 
-    run = Path(evaluate.DEFAULT_POLICY)
+    run = Path(lineup.DEFAULT_POLICY)
     base = policy.read_config(run)
     args = train.parse_args(["--from-run", str(run), "--seed", "7", "--total-timesteps", "1000",
                              "-p", "gamma=0.95", "-s", "env_kwargs.params.k=11.0",
@@ -566,9 +567,10 @@ def test_from_run_applies_overrides_and_rejects_what_the_run_fixes() -> None:
 
 
 def test_committed_policy_metadata_reproduces_its_config() -> None:
-    from agents import policy, train
+    from agents.control import policy
+    from agents.training import command as train
 
-    run = Path(evaluate.DEFAULT_POLICY)
+    run = Path(lineup.DEFAULT_POLICY)
     command = (run / "command.txt").read_text().strip()
     argv = shlex.split(command)
     assert argv[:3] == ["python", "-m", "agents.train"] and "/" not in " ".join(argv[3:])
@@ -581,10 +583,10 @@ def test_committed_policy_metadata_reproduces_its_config() -> None:
 
 
 def test_policy_bind_checks_the_env_against_the_run() -> None:
-    from agents.policy import PolicyController
+    from agents.control.policy import PolicyController
     from vivenv.vector import BeamTMDVecEnv
 
-    ctrl = PolicyController.load(evaluate.DEFAULT_POLICY)
+    ctrl = PolicyController.load(lineup.DEFAULT_POLICY)
     assert ctrl.bind(BeamTMDEnv(params=DEVICE)) is ctrl
     assert ctrl.bind(BeamTMDVecEnv(2, params=DEVICE)) is ctrl
     for kwargs, match in (({"control": "active"}, "control: env has 'active', the run was "
@@ -601,7 +603,7 @@ def test_policy_bind_checks_the_env_against_the_run() -> None:
 
 
 def test_force_moves_a_previous_run_aside_and_deletes_nothing(tmp_path) -> None:
-    from agents import rundir
+    from agents.training import rundir
 
     run = tmp_path / "run"
     (run / "best").mkdir(parents=True)

@@ -20,8 +20,10 @@ import pytest
 import yaml
 from test_agents import FAKE_TUNED
 
-from agents import evaluate, train, tuning
-from agents.rollout import EvalSettings
+from agents.evaluation import command as evaluate
+from agents.evaluation import tuning
+from agents.evaluation.rollout import EvalSettings
+from agents.training import command as train
 
 REPO = Path(__file__).resolve().parents[1]
 POLICY = REPO / "agents" / "policies" / "ppo-semi-active"
@@ -328,7 +330,7 @@ def test_user_cache_location(monkeypatch, tmp_path) -> None:
     monkeypatch.setenv(tuning.CACHE_ENV_VAR, str(tmp_path))
     assert tuning.user_cache() == tmp_path / "tuned_baselines.json"
     monkeypatch.delenv(tuning.CACHE_ENV_VAR)
-    package = Path(tuning.__file__).parent
+    package = Path(tuning.__file__).parents[1]
     assert package not in tuning.user_cache().parents
 
 
@@ -354,7 +356,7 @@ def test_committed_cache_is_read_first_and_never_written(tmp_path, monkeypatch) 
 
 def test_a_diverging_warmup_scores_its_speed_inf() -> None:
     from agents import registry
-    from agents.rollout import rollout
+    from agents.evaluation.rollout import rollout
 
     s = EvalSettings(speeds=(100.0, 1.0), episodes=1, warmup=1.0, n_steps=20, skip=5)
     rows = rollout(registry.make_controller("none"), s)
@@ -363,7 +365,7 @@ def test_a_diverging_warmup_scores_its_speed_inf() -> None:
 
 
 def test_repeated_set_and_hyperparam_options_accumulate() -> None:
-    from agents.train import parse_args
+    from agents.training.command import parse_args
 
     a = parse_args(["-s", "reward=env", "-s", "env_kwargs.control=active", "-p", "gamma=0.9",
                     "-p", "n_steps=64"])  # fmt: skip
@@ -374,8 +376,8 @@ def test_repeated_set_and_hyperparam_options_accumulate() -> None:
 
 def test_batched_training_env_applies_the_env_ids_registered_settings() -> None:
     # vivenv/BeamTMD-v1's damper range reaches the batched training env as gym.make's does
-    from agents.session import make_vec_env
-    from agents.train import TrainArgs, resolve
+    from agents.training.command import TrainArgs, resolve
+    from agents.training.session import make_vec_env
 
     for vec_env in ("batched", "dummy"):
         cfg = resolve(TrainArgs(env_id="vivenv/BeamTMD-v1", settings=[f"vec_env={vec_env}"]))
@@ -385,9 +387,9 @@ def test_batched_training_env_applies_the_env_ids_registered_settings() -> None:
 
 
 def test_domain_randomisation_from_the_config() -> None:
-    from agents.cli import UsageError
-    from agents.session import make_vec_env
-    from agents.train import TrainArgs, resolve
+    from agents.common.cli import UsageError
+    from agents.training.command import TrainArgs, resolve
+    from agents.training.session import make_vec_env
 
     dr = "randomize_params={ranges: {beta: [0.5, 1.5], k: [0.8, 1.2]}}"
     runs = {}

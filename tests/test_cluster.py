@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import tune
+from agents.tune import command as tune
 from vivenv import SystemParams
 from vivenv.sweep import code_path, parallel_map, steady_batch, steady_many
 

@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 
 from agents import registry
-from agents.conditions import BatchConditions, Condition, parse_ramp, parse_set, wrap_env
-from agents.controllers import Groundhook
-from agents.rollout import EvalSettings, rollout
+from agents.control.groundhook import Groundhook
+from agents.evaluation.conditions import (
+    BatchConditions,
+    Condition,
+    parse_ramp,
+    parse_set,
+    wrap_env,
+)
+from agents.evaluation.rollout import EvalSettings, rollout
 from vivenv.envs import batch as batch_module
 from vivenv.envs.beam_tmd import BeamTMDEnv
 from vivenv.physics.tmd import tuned_device

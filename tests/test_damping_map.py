@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import vivenv  # noqa: F401
-from agents.controllers import damping_to_action, env_info
+from agents.control.base import damping_to_action, env_info
 from vivenv.envs import config
 from vivenv.envs.beam_tmd import BeamTMDEnv
 from vivenv.vector import BeamTMDVecEnv

@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.conditions import BatchConditions, Condition
-from agents.kc_laws import KC_ENV, RetuningKC, ScheduledKC
-from agents.rollout import EvalSettings, rollout
+from agents.control.stiffness import KC_ENV, RetuningKC, ScheduledKC
+from agents.evaluation.conditions import BatchConditions, Condition
+from agents.evaluation.rollout import EvalSettings, rollout
 from vivenv.envs.stiffness import action_to_stiffness
 from vivenv.physics.tmd import tuned_device
 from vivenv.vector import BeamTMDVecEnv
@@ -102,7 +102,7 @@ def test_lag_acts_on_the_damper_only():
 
 @pytest.mark.skipif(not (POLICY / "model.zip").is_file(), reason="no committed ppo-kc")
 def test_committed_policy_refuses_another_spring():
-    from agents.policy import PolicyController
+    from agents.control.policy import PolicyController
 
     pc = PolicyController.load(str(POLICY))
     kwargs = {**c_kwargs(), "include_flow_speed": True}

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from agents.lqg import (
+from agents.control.lqg import (
     DAMPING_LEVELS,
     LQG,
     design,
@@ -195,8 +195,8 @@ def test_registry_names():
 
 
 def test_scheduled_lqg_quenches_lock_in():
-    from agents.controllers import passive
-    from agents.rollout import EvalSettings, rollout
+    from agents.control.base import passive
+    from agents.evaluation.rollout import EvalSettings, rollout
 
     s = EvalSettings(speeds=(1.2,), episodes=1, warmup=10.0, n_steps=400, skip=300)
     base = rollout(passive("p", DEVICE), s)[0]["rms"]

@@ -5,9 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents import registry, tuning
-from agents.mr_laws import ConstantCommand, MaxDissipation, MRGroundhook
-from agents.rollout import EvalSettings, mean_rms, rollout
+from agents import registry
+from agents.control.mr import ConstantCommand, MaxDissipation, MRGroundhook
+from agents.evaluation import lineup, tuning
+from agents.evaluation import report as ev_report
+from agents.evaluation.rollout import EvalSettings, mean_rms, rollout
 from vivenv.envs.beam_tmd import BeamTMDEnv
 from vivenv.physics import tmd
 from vivenv.physics.mr_scaling import default_scaling
@@ -99,16 +101,16 @@ def test_tuning_cache_keys_on_the_device() -> None:
 
 
 def test_evaluate_device_option_and_two_device_table() -> None:
-    from agents import evaluate
-    from agents.cli import UsageError
+    from agents.common.cli import UsageError
+    from agents.evaluation import command as evaluate
 
     assert evaluate.parse_args(["--device", "mr"]).out.name == "mr"
     with pytest.raises(UsageError, match="--device"):
         evaluate.parse_args(["--device", "mr", "--suite", "robustness"])
-    names = evaluate.mr_controllers()
+    names = lineup.mr_controllers()
     assert names.index("groundhook-velocity") < names.index("mr-groundhook-velocity")
     entry = {"mean_rms": 0.005}
-    rows = evaluate.device_table({
+    rows = ev_report.device_table({
         "groundhook-velocity": {**entry, "arr_vs_best_passive": 20.0},
         "mr-groundhook-velocity": {**entry, "arr_vs_best_passive": 5.0},
         "mr-energy": {**entry, "arr_vs_best_passive": 7.0},  # no counterpart: not a row

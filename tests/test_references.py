@@ -10,19 +10,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import evaluate, reference_cache
-from agents.conditions import Condition
-from agents.controllers import SCHEDULED_ENV
-from agents.planning import Planner
-from agents.reference_cache import ReferenceCache, decode, encode
-from agents.references import MPC, MPCSettings, Optimal, OptimalSettings
+from agents.control.groundhook import SCHEDULED_ENV
+from agents.evaluation import command as evaluate
+from agents.evaluation import comparison
+from agents.evaluation import report as ev_report
+from agents.evaluation.conditions import Condition
+from agents.evaluation.rollout import EvalSettings, rollout
+from agents.evaluation.tuning import lookup
+from agents.references import cache as reference_cache
+from agents.references.cache import ReferenceCache, decode, encode
+from agents.references.mpc import MPC, MPCSettings
+from agents.references.optimal import Optimal, OptimalSettings
+from agents.references.planning import Planner
 from agents.registry import make_controller
-from agents.rollout import EvalSettings, rollout
-from agents.tuning import lookup
 from vivenv.physics.tmd import tuned_device
 from vivenv.vector import BeamTMDVecEnv
 
-POLICY = Path(evaluate.__file__).with_name("policies") / "ppo-semi-active"
+POLICY = Path(evaluate.__file__).parents[1] / "policies" / "ppo-semi-active"
 #: Short windows at two speeds, one below and one inside lock-in.
 SHORT = EvalSettings(speeds=(0.8, 1.3), episodes=1, n_steps=160, skip=80)
 #: Cheap references for the cache tests.
@@ -57,7 +61,7 @@ def test_no_controller_beats_the_references(tuned: dict, cache_dir: Path) -> Non
                  "clipped-optimal-continuous-scheduled", str(POLICY)):  # fmt: skip
         c = make_controller(name, tuned)
         if name == str(POLICY):
-            c.env_kwargs = {**evaluate.trained_damper(name), **c.env_kwargs}
+            c.env_kwargs = {**comparison.trained_damper(name), **c.env_kwargs}
         rms[c.name] = np.array([r["rms"] for r in rollout(c, SHORT)])
     best_ref = np.minimum(rms["optimal"], rms["mpc"])
     for name, values in rms.items():
@@ -173,12 +177,12 @@ def test_optimality_gap_columns() -> None:
                "mpc": rows(1.5, 2.0), "lqg": rows(0.5, 0.5)}  # fmt: skip
     info = {n: {"name": n} for n in results} | {"optimal": {"reference": True},
                                                  "mpc": {"reference": True}}  # fmt: skip
-    out = evaluate.summarise(results, info, {"lqg": "active"})
+    out = ev_report.summarise(results, info, {"lqg": "active"})
     assert [r["optimality_gap"] for r in out["best-passive"]["rows"]] == [2.0, 2.0]
     assert out["best-passive"]["optimality_gap"] == pytest.approx(3.0 / 1.5)
     assert out["optimal"]["optimality_gap"] == pytest.approx(2.0 / 1.5)
     assert "optimality_gap" not in out["lqg"] and "optimality_gap" not in out["lqg"]["rows"][0]
-    plain = evaluate.summarise({n: results[n] for n in ("none", "best-passive")},
+    plain = ev_report.summarise({n: results[n] for n in ("none", "best-passive")},
                                {"none": {}, "best-passive": {}})  # fmt: skip
     assert all("optimality_gap" not in e for e in plain.values())
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from agents import stats
+from agents.evaluation import stats
 
 
 def test_iqm_of_known_samples() -> None:

@@ -11,8 +11,9 @@ import pytest
 import yaml
 from test_agents import FAKE_TUNED
 
-from agents import evaluate, suite, tuning
-from agents.cli import UsageError
+from agents.common.cli import UsageError
+from agents.evaluation import command as evaluate
+from agents.evaluation import comparison, lineup, suite, tuning
 
 QUICK = ["--episodes", "1", "--warmup", "2", "--n-steps", "40", "--skip", "20"]
 
@@ -89,11 +90,11 @@ def test_seeds_of_one_configuration_are_pooled(tmp_path, fake_tuning) -> None:
     runs = tmp_path / "runs"
     for seed in (0, 1):
         d = runs / f"ppo_BeamTMD-v0_s{seed}"
-        shutil.copytree(evaluate.DEFAULT_POLICY, d)
+        shutil.copytree(lineup.DEFAULT_POLICY, d)
         cfg = yaml.safe_load((d / "config.yaml").read_text())
         cfg["seed"] = seed
         (d / "config.yaml").write_text(yaml.safe_dump(cfg))
-    assert evaluate.expand_controllers([str(runs)]) == sorted(str(p) for p in runs.iterdir())
+    assert comparison.expand_controllers([str(runs)]) == sorted(str(p) for p in runs.iterdir())
     report = evaluate.run(["-c", str(runs), "--speeds", "0.8,1.3", "--episodes", "2",
                            "--warmup", "2", "--n-steps", "40", "--skip", "20",
                            "--out", str(tmp_path / "o"), "--no-plot"])  # fmt: skip
@@ -102,7 +103,7 @@ def test_seeds_of_one_configuration_are_pooled(tmp_path, fake_tuning) -> None:
     assert pooled["ci_low"] <= pooled["iqm"] <= pooled["ci_high"]
     assert pooled["controllers"] == ["ppo_BeamTMD-v0_s0", "ppo_BeamTMD-v0_s1"]
     # The v0-trained policy runs on its own damper even when the laws use v1's.
-    assert evaluate.trained_damper(str(runs / "ppo_BeamTMD-v0_s0")) == {
+    assert comparison.trained_damper(str(runs / "ppo_BeamTMD-v0_s0")) == {
         "c_min": 0.05, "c_max": 5.0, "damping_map": "linear"}
 
 

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 from test_agents_cli import env_for_subprocess
 
-from agents import checkpoint as ckpt
-from agents import train
-from agents.cli import Interrupted, UsageError
+from agents.common.cli import Interrupted, UsageError
+from agents.training import checkpoint as ckpt
+from agents.training import command as train
 
 #: PPO rollouts of 2 x 64 steps; the total is a whole number of rollouts, so a
 #: resumed run must end exactly there.
@@ -30,7 +30,7 @@ PPO = (f"--algo ppo --seed 4 --total-timesteps {TOTAL} --n-envs 2 --checkpoint-f
 
 
 def steps_of(model_zip: Path, algo: str = "ppo") -> int:
-    from agents.policy import algorithms
+    from agents.control.policy import algorithms
 
     return int(algorithms()[algo].load(model_zip, device="cpu").num_timesteps)
 
@@ -117,7 +117,7 @@ def test_off_policy_checkpoint_keeps_the_replay_buffer(tmp_path, monkeypatch) ->
     assert (record["path"] / ckpt.REPLAY_FILE).is_file()
     from stable_baselines3 import SAC
 
-    from agents.session import Session
+    from agents.training.session import Session
 
     session = Session(train.read_config(run), checkpoint=record["path"])
     # One row per step of the 2 copies (the transition of the stopping step may be missing).
@@ -184,7 +184,7 @@ def test_resume_from_a_damaged_checkpoint_is_a_usage_error(tmp_path, capsys, dam
     folder.mkdir(parents=True)
     cfg = train.resolve(train.parse_args(shlex.split(PPO)))
     (run / "config.yaml").write_text(yaml.safe_dump(cfg))
-    model = Path(train.__file__).parent / "policies" / "ppo-semi-active" / "model.zip"
+    model = Path(train.__file__).parents[1] / "policies" / "ppo-semi-active" / "model.zip"
     (folder / "model.zip").write_bytes(model.read_bytes()[: 400 if damage == "truncate" else None])
     stats = model.with_name("vecnormalize.pkl").read_bytes()
     (folder / "vecnormalize.pkl").write_bytes(b"garbage" if damage == "garbage-stats" else stats)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_vector import actions_for, single_rollouts
 
-from agents.train_wrappers import RandomLag
+from agents.training.wrappers import RandomLag
 from vivenv.vector import BeamTMDVecEnv
 from vivenv.wrappers import ActuatorLag
 
@@ -56,9 +56,9 @@ def test_lag_range_errors_are_one_line():
 
 
 def test_train_config_entry_builds_the_wrapper_and_checks_its_range():
-    from agents.cli import UsageError
-    from agents.session import make_vec_env
-    from agents.train import TrainArgs, resolve
+    from agents.common.cli import UsageError
+    from agents.training.command import TrainArgs, resolve
+    from agents.training.session import make_vec_env
 
     cfg = resolve(TrainArgs(settings=["randomize_lag=[0.0, 0.15]"]))
     venv = make_vec_env(cfg, 2, seed=0)
@@ -70,8 +70,8 @@ def test_train_config_entry_builds_the_wrapper_and_checks_its_range():
 
 
 def test_evaluation_envs_of_a_lag_config_pass_actions_through():
-    from agents.session import make_vec_env
-    from agents.train import TrainArgs, resolve
+    from agents.training.command import TrainArgs, resolve
+    from agents.training.session import make_vec_env
 
     cfg = resolve(TrainArgs(settings=["randomize_lag=[0.05, 0.15]"]))
     plain = make_vec_env(resolve(TrainArgs()), 2, seed=0, speeds=[1.0, 1.2])
@@ -88,9 +88,9 @@ def test_a_frame_stacked_policy_evaluates_as_it_trained(tmp_path):
 
     from stable_baselines3 import PPO
 
-    from agents import train
-    from agents.policy import PolicyController
-    from agents.session import make_vec_env
+    from agents.control.policy import PolicyController
+    from agents.training import command as train
+    from agents.training.session import make_vec_env
 
     argv = ["--total-timesteps", "128", "--n-envs", "2", "-p", "n_steps=64", "batch_size=64",
             "n_epochs=1", "-s", "frame_stack=3", "eval.freq=0", "--run-root", str(tmp_path),

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from agents import tune
+from agents.tune import command as tune
 
 REPO = Path(__file__).resolve().parents[1]
 ZOO = REPO / "agents" / "zoo"
@@ -128,8 +128,8 @@ def test_rllib_builds_the_env_in_its_workers() -> None:
 def test_a_trial_is_the_run_its_command_reproduces(tmp_path, capsys) -> None:
     import shlex
 
-    from agents import train
-    from agents.tune_trial import score_policy
+    from agents.training import command as train
+    from agents.tune.trial import score_policy
 
     pytest.importorskip("ray")
     out = tmp_path / "seeds"

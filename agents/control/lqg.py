@@ -82,7 +82,7 @@ from vivenv import SystemParams
 from vivenv.envs.config import action_to_damping
 from vivenv.physics.statespace import SENSORS, StateSpace, linearise
 
-from .controllers import Controller, damping_to_action
+from .base import Controller, damping_to_action
 
 #: Nominal design speed of the unscheduled laws: the lock-in speed of the default beam.
 NOMINAL_SPEED = 1.0
@@ -489,3 +489,8 @@ class LQG(Controller):
         self._u = u.copy()
         self._episode_start = None
         return fresh
+
+
+def build(b: Any, mode: str = "active", scheduled: bool = False) -> LQG:
+    """Entry point of the table (``agents.registry``): the LQG law on the design device."""
+    return LQG(b.device, mode, scheduled)

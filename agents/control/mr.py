@@ -52,7 +52,7 @@ from vivenv.envs.config import command_to_action
 from vivenv.physics.mr_scaling import default_scaling
 from vivenv.physics.statespace import SENSORS
 
-from .controllers import Controller
+from .base import Controller
 from .lqg import LQG, sampled_noise, zoh
 
 MR_MODES = ("clipped", "continuous", "lyapunov")
@@ -260,3 +260,27 @@ class MRClippedOptimal(LQG):
 
 
 __all__ = ["ConstantCommand", "MRClippedOptimal", "MRGroundhook", "MRLaw", "MaxDissipation"]
+
+
+# ---------------------------------------------------------------- builders
+def build_constant(b: Any, command: str = "tuned") -> ConstantCommand:
+    """A constant command: "off" (0), "on" (``v_max``) or "tuned" (the best constant)."""
+    v = {"off": 0.0, "on": default_scaling().params.v_max}.get(command)
+    return ConstantCommand(b.name, b.device, b.constants["v"] if v is None else v)
+
+
+def build_groundhook(b: Any, signal: str, continuous: bool = False) -> MRGroundhook:
+    """An MR groundhook law; the continuous ones take their tuned gain."""
+    if continuous:
+        return MRGroundhook(signal, True, b.device, b.constants["gain"])
+    return MRGroundhook(signal, False, b.device)
+
+
+def build_max_dissipation(b: Any) -> MaxDissipation:
+    """``mr-energy``."""
+    return MaxDissipation(b.device)
+
+
+def build_clipped_optimal(b: Any, mode: str = "clipped") -> MRClippedOptimal:
+    """The MR clipped-optimal family (``mode``: clipped, continuous, lyapunov)."""
+    return MRClippedOptimal(b.device, mode)

@@ -85,7 +85,7 @@ def env_spec(env: Any) -> dict[str, Any]:
     interval and action ranges: a policy trained on one of these is wrong on
     another even if the observation shape agrees.
     """
-    from .controllers import env_info
+    from .base import env_info
 
     info = env_info(env)
     spec = {

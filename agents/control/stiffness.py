@@ -17,11 +17,11 @@ of ``vivenv.envs.stiffness`` (``k`` in [5, 150], log map, rate limit
   to Den Hartog's tuning of the absorber to that frequency,
   ``k = beta (ratio w)**2`` (``ratio = 1 / (1 + mu)`` by Den Hartog; tuned
   here), with the hybrid groundhook on-off law for the damping on top
-  (``controllers.Groundhook``, angle tuned).
+  (``agents.control.groundhook.Groundhook``, angle tuned).
 
-The tuners (``TUNERS``, run by ``agents.tuning.optimise_baselines``) search
-on the design conditions (the evaluation's nominal grid and seeds), as the
-other tuned baselines.
+Their tuners (``agents.evaluation.tuners.scheduled_kc``, ``retuning_kc``)
+search on the design conditions (the evaluation's nominal grid and seeds), as
+the other tuned baselines.
 """
 
 from __future__ import annotations
@@ -30,26 +30,18 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from vivenv import SystemParams
 from vivenv.envs.config import V1_KWARGS
-from vivenv.envs.stiffness import K_MAX, K_MIN, stiffness_to_action
+from vivenv.envs.stiffness import stiffness_to_action
 
-from .controllers import REQUIRED_SENSORS, Controller, Groundhook, _schedule, damping_to_action
+from .base import REQUIRED_SENSORS, Controller, damping_to_action
+from .groundhook import Groundhook, _schedule
 
 #: The environment of the laws: the v1 damper with the variable spring.
 KC_ENV = {"control": "semi-active-kc", **V1_KWARGS}
 #: Time constant of the frequency estimate's windows (about 3 first-mode periods).
 WINDOW = 2.0
-#: Search ranges (natural log) of the tuners: the env's spring and damping ranges.
-LOG_K_RANGE = (math.log(K_MIN), math.log(K_MAX))
-LOG_C_RANGE = (math.log(V1_KWARGS["c_min"]), math.log(V1_KWARGS["c_max"]))
-#: Coarse grid per axis of the per-speed (k, c) search, then refinement rounds.
-N_GRID = 7
-REFINE = 2
-RATIO_RANGE = (0.4, 2.5)
-ANGLES = (0.0, 22.5, 45.0, 67.5, 90.0)
 
 
 def _kc_actions(info: Any, k: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -160,82 +152,14 @@ class RetuningKC(Controller):
                 "window": self.window}  # fmt: skip
 
 
-# ------------------------------------------------------------------ tuning
-def _scores(make: Any, s: Any) -> np.ndarray:
-    from vivenv import SimulationDiverged
-
-    from .rollout import rollout
-
-    try:
-        return np.array([r["rms"] for r in rollout(make, s)])
-    except SimulationDiverged:
-        return np.full(len(s.grid), math.inf)
+# ---------------------------------------------------------------- builders
+def build_scheduled(b: Any) -> Controller:
+    """``passive-kc-scheduled`` from its tuned table (``agents.registry.Build``)."""
+    t = b.constants
+    return ScheduledKC(b.device, t["speeds"], t["k"], t["c"])
 
 
-def _scheduled_kc(dev: SystemParams, s: Any, done: dict[str, Any]) -> dict[str, Any]:
-    """Per design speed the best constant (k, c): a shared log grid, then local refinement.
-
-    Every candidate table is one batched rollout over the grid on the
-    evaluation's seeds (common random numbers across candidates).
-    """
-    speeds = list(s.grid)
-    n = len(speeds)
-
-    def score(lk: np.ndarray, lc: np.ndarray) -> np.ndarray:
-        return _scores(ScheduledKC(dev, speeds, np.exp(lk), np.exp(lc)), s)
-
-    gk = np.linspace(*LOG_K_RANGE, N_GRID)
-    gc = np.linspace(*LOG_C_RANGE, N_GRID)
-    best_k, best_c, best = np.zeros(n), np.zeros(n), np.full(n, math.inf)
-    for lk in gk:
-        for lc in gc:
-            rms = score(np.full(n, lk), np.full(n, lc))
-            better = rms < best
-            best_k[better], best_c[better], best[better] = lk, lc, rms[better]
-    dk, dc = gk[1] - gk[0], gc[1] - gc[0]
-    for _ in range(REFINE):
-        dk, dc = dk / 2, dc / 2
-        for sk in (-1, 0, 1):
-            for scc in (-1, 0, 1):
-                if sk == scc == 0:
-                    continue
-                lk = np.clip(best_k + sk * dk, *LOG_K_RANGE)
-                lc = np.clip(best_c + scc * dc, *LOG_C_RANGE)
-                rms = score(lk, lc)
-                better = rms < best
-                best_k = np.where(better, lk, best_k)
-                best_c = np.where(better, lc, best_c)
-                best = np.where(better, rms, best)
-    return {"speeds": speeds, "k": np.exp(best_k).tolist(), "c": np.exp(best_c).tolist(),
-            "rms": best.tolist(), "mean_rms": float(np.mean(best))}  # fmt: skip
-
-
-def _retuning(dev: SystemParams, s: Any, done: dict[str, Any]) -> dict[str, Any]:
-    """(ratio, angle) of ``RetuningKC``: a grid scan, then Nelder-Mead from its best."""
-
-    def f(ratio: float, angle: float) -> float:
-        if not (RATIO_RANGE[0] <= ratio <= RATIO_RANGE[1] and 0.0 <= angle <= 90.0):
-            return math.inf
-        return float(np.mean(_scores(RetuningKC(dev, ratio, angle), s)))
-
-    ratios = np.geomspace(*RATIO_RANGE, N_GRID)
-    scan = [(f(r, a), r, a) for r in ratios for a in ANGLES]
-    val, r0, a0 = min(scan)
-    res = minimize(lambda x: f(math.exp(x[0]), x[1]), [math.log(r0), a0], method="Nelder-Mead",
-                   options={"xatol": 0.01, "fatol": 1e-7, "maxfev": 30,
-                            "initial_simplex": [[math.log(r0), a0], [math.log(r0) + 0.1, a0],
-                                                [math.log(r0), a0 + 10.0]]})  # fmt: skip
-    if res.fun < val:
-        r0, a0, val = math.exp(float(res.x[0])), float(res.x[1]), float(res.fun)
-    return {"ratio": r0, "angle": a0, "window": WINDOW, "mean_rms": val}
-
-
-#: Name -> tuner(device, settings, already tuned), as ``agents.tuning.TUNERS``.
-TUNERS = {"passive-kc-scheduled": _scheduled_kc, "kc-retuning": _retuning}
-
-
-def make(name: str, dev: SystemParams, t: dict[str, Any]) -> Controller:
-    """The law ``name`` of ``TUNERS`` with its tuned constants ``t``."""
-    if name == "passive-kc-scheduled":
-        return ScheduledKC(dev, t["speeds"], t["k"], t["c"])
-    return RetuningKC(dev, t["ratio"], t["angle"], t.get("window", WINDOW))
+def build_retuning(b: Any) -> Controller:
+    """``kc-retuning`` from its tuned ratio and angle (``agents.registry.Build``)."""
+    t = b.constants
+    return RetuningKC(b.device, t["ratio"], t["angle"], t.get("window", WINDOW))

@@ -80,7 +80,7 @@ def plot_heatmap(report: dict[str, Any], path: Path) -> Path:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from .suite import change_vs
+    from .rollout import change_vs
 
     conds = report["conditions"]
     cnames = list(conds)

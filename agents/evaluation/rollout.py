@@ -237,3 +237,11 @@ def mean_rms(rows: Sequence[dict[str, Any]]) -> float:
 def worst_rms(rows: Sequence[dict[str, Any]]) -> float:
     """The largest per-speed RMS midspan amplitude over the grid (inf if any failed)."""
     return float(max(r["rms"] for r in rows))
+
+
+def change_vs(entry: dict[str, Any], ref: dict[str, Any]) -> float:
+    """Per cent change of ``mean_rms`` against ``ref``'s (negative: better)."""
+    m, r = entry["mean_rms"], ref["mean_rms"]
+    if not (math.isfinite(m) and math.isfinite(r)) or r <= 0:
+        return math.inf if not math.isfinite(m) else math.nan
+    return 100.0 * (m / r - 1.0)

@@ -19,16 +19,28 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from vivenv.envs.config import V1_KWARGS
 
+from ..common.cli import UsageError, one_line
+from ..common.files import atomic_write_text
+from . import lineup, stats
+from .comparison import (
+    DAMPERS,
+    expand_controllers,
+    group_runs,
+    load_controllers,
+    run_all,
+    settings_of,
+)
 from .conditions import Condition
-from .files import atomic_write_text
-from .rollout import EvalSettings
+from .lineup import default_controllers
+from .report import episode_scores, print_statistics, report_statistics
+from .rollout import EvalSettings, change_vs
+from .tuning import load_or_optimise, user_cache
 
 SUITES = ("robustness",)
 #: Held-out flow speeds: between and beyond the design grid's (0.5, 0.6, ..., 1.6).
@@ -116,14 +128,6 @@ def entries(quick: bool = False) -> list[SuiteEntry]:
     return quick_suite() if quick else robustness_suite()
 
 
-def change_vs(entry: dict[str, Any], ref: dict[str, Any]) -> float:
-    """Per cent change of ``mean_rms`` against ``ref``'s (negative: better)."""
-    m, r = entry["mean_rms"], ref["mean_rms"]
-    if not (math.isfinite(m) and math.isfinite(r)) or r <= 0:
-        return math.inf if not math.isfinite(m) else math.nan
-    return 100.0 * (m / r - 1.0)
-
-
 def write_suite(report: dict[str, Any], out: Path, plot: bool = True) -> list[str]:
     """``results.json``, ``suite.csv`` and (``plot``) ``heatmap.png`` under ``out``."""
     out.mkdir(parents=True, exist_ok=True)
@@ -172,52 +176,49 @@ def run_suite(args: Any) -> dict[str, Any]:
     """``agents.evaluate --suite``: every condition, the controllers designed once (``DESIGN``)."""
     import time
 
-    from . import evaluate as ev
-    from .tuning import load_or_optimise, user_cache
-
     base = QUICK_DESIGN if args.quick else DESIGN
-    damper = ev.DAMPERS[args.damper or "v1"]
+    damper = DAMPERS[args.damper or "v1"]
     design = replace(base, seed=args.seed, env_kwargs=dict(damper))
     if not args.quick:  # the protocol options apply to the full suite's design
-        design = ev.settings_of(args)
+        design = settings_of(args)
         design = replace(design, env_kwargs=dict(damper), condition=Condition())
     suite = entries(args.quick)
     # The references need the true plant; the suite's conditions are mostly not plants.
-    names = ev.expand_controllers(args.controllers) or ev.default_controllers(references=False)
+    names = expand_controllers(args.controllers) or default_controllers(references=False)
     if args.baseline not in names:
         names = [*names, args.baseline]
-    wanted = ev.wanted(names)
+    wanted = lineup.wanted(names)
     ready = {}
     for entry in suite:  # every condition's env must accept every controller: check first
-        ready = ev.load_controllers(wanted, entry.settings(design))
+        ready = load_controllers(wanted, entry.settings(design))
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise ev.UsageError(f"argument --out: cannot create {str(args.out)!r}: "
-                            f"{ev.one_line(err)}") from None  # fmt: skip
+        raise UsageError(f"argument --out: cannot create {str(args.out)!r}: "
+                            f"{one_line(err)}") from None  # fmt: skip
     t0 = time.perf_counter()
     cache = args.tuning_cache if args.tuning_cache is not None else user_cache()
     tuned = load_or_optimise(design, cache=cache)
     groups = {label: [ready[r].name for r in runs]
-              for label, runs in ev.group_runs(names).items()}  # fmt: skip
+              for label, runs in group_runs(names).items()}  # fmt: skip
     report: dict[str, Any] = {"suite": args.suite + (" (quick)" if args.quick else ""),
                               "design": design.to_dict(), "tuned": tuned, "conditions": {}}
     n_res = 200 if args.quick else 1000
     for entry in suite:
         s = entry.settings(design)
         print(f"condition {entry.name}: {entry.describe()}")
-        part = ev.run_all(names, s, cache, ready, design=design, tuned=tuned)
+        part = run_all(names, s, cache, ready, design=design, tuned=tuned)
         report["conditions"][entry.name] = {
             "description": entry.describe(),
             "settings": s.to_dict(),
             "controllers": part["controllers"],
-            "statistics": ev.report_statistics(part["controllers"], groups, args.baseline,
+            "statistics": report_statistics(part["controllers"], groups, args.baseline,
                                                args.seed, n_res),  # fmt: skip
         }
     report["statistics"] = suite_statistics(report, groups, args.baseline, args.seed, n_res)
     files = write_suite(report, args.out, args.plot)
     print_suite(report)
-    ev.print_statistics(report["statistics"])
+    print_statistics(report["statistics"])
     print(f"wrote {', '.join(f'{args.out}/{f}' for f in files)} in "
           f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
     return report
@@ -227,9 +228,6 @@ def suite_statistics(
     report: dict[str, Any], groups: dict[str, list[str]], baseline: str, seed: int, n: int
 ) -> dict[str, Any]:
     """The statistics pooled over the whole suite: tasks are (condition, speed) pairs."""
-    from . import evaluate as ev
-    from . import stats
-
     conds = report["conditions"]
     first = next(iter(conds.values()))["controllers"]
     entries_ = {name: [name] for name in first} | groups
@@ -237,7 +235,7 @@ def suite_statistics(
     def scores(names: list[str]) -> dict[tuple[str, float], list[float]]:
         out = {}
         for cname, c in conds.items():
-            for u, v in ev.episode_scores(c["controllers"], names).items():
+            for u, v in episode_scores(c["controllers"], names).items():
                 out[(cname, u)] = v
         return out
 

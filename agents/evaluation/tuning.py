@@ -33,226 +33,72 @@ viscous entries, and the committed file, are untouched.
 
 from __future__ import annotations
 
-import functools
-import hashlib
 import inspect
 import json
-import math
-import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from scipy.optimize import minimize, minimize_scalar
-
-from vivenv import SimulationDiverged, SystemParams
+from vivenv import SystemParams
 from vivenv.physics.tmd import tuned_device
 
-from .controllers import (
-    Groundhook,
-    ScheduledDamping,
-    ScheduledGroundhook,
-    VelocityFeedback,
-    passive,
-)
-from .rollout import EvalSettings, mean_rms, rollout
+from .. import registry
+from ..common.cache import CACHE_ENV_VAR, CACHE_FILE, read_entries, user_cache
+from ..common.files import atomic_write_text
+from ..common.fingerprint import mr_fingerprint, physics_fingerprint
+from .rollout import EvalSettings
+
+#: Re-exported from ``agents.common``: the cache folder and the physics fingerprints.
+__all__ = ["CACHE_ENV_VAR", "CACHE_FILE", "DEFAULT_CACHE", "MR_TUNERS", "TUNERS", "cache_key",
+           "load_or_optimise", "lookup", "mr_fingerprint", "optimise_baselines",
+           "physics_fingerprint", "read_entries", "tuned_device", "tuners",
+           "user_cache"]  # fmt: skip
 
 #: The committed tuned baselines: read-only data, looked up before the user's cache.
 DEFAULT_CACHE = Path(__file__).with_name("tuned_baselines.json")
-#: Environment variable naming the folder of the user's cache (overrides platformdirs).
-CACHE_ENV_VAR = "VIVENV_CACHE_DIR"
-CACHE_FILE = "tuned_baselines.json"
 #: Settings remembered in the cache (the oldest are dropped first).
 MAX_CACHE_ENTRIES = 8
-#: Bump when the tuning procedure or the scoring (``agents.rollout``) changes, to
+#: Bump when the tuning procedure or the scoring (``agents.evaluation.rollout``) changes, to
 #: invalidate cached results. 2: failed episodes score inf. 3: the damping search
 #: ends at 18 (the step limit), the scheduled laws.
 TUNING_VERSION = 3
-#: log-space search intervals (natural log) and scan points per scalar search.
-#: The upper damping bound keeps the absorber's relative-motion decay rate within
-#: the explicit stability range of the environment's default step
-#: (``vivenv.envs.config.absorber_step_limit``: 18.1 on the Den Hartog device; a
-#: larger c is refused by the env), the top of ``vivenv/BeamTMD-v1``'s range.
-LOG_C_RANGE = (math.log(0.05), math.log(18.0))
-LOG_GAIN_RANGE = (math.log(0.05), math.log(200.0))
-N_SCAN = 7
-NM_OPTIONS = {"xatol": 0.02, "fatol": 1e-7, "maxfev": 40}
-#: Mixing angle of the hybrid groundhook law, degrees (0: velocity, 90: displacement).
-HYBRID_ANGLE_RANGE = (0.0, 90.0)
-#: Per-speed search of the scheduled laws: a scan of ``N_SCHEDULE_SCAN`` values shared
-#: by every speed, then ``SCHEDULE_REFINE`` rounds of ``N_SCHEDULE_LOCAL`` values per
-#: speed within one grid spacing of its best, the spacing shrinking by 3 each round.
-N_SCHEDULE_SCAN = 13
-N_SCHEDULE_LOCAL = 7
-SCHEDULE_REFINE = 2
 
 
-# Den Hartog's closed forms live in the core package (vivenv.physics.tmd).
+class TableTuners(Mapping):
+    """The tuners of one device's laws, read from the controller table when used.
 
-
-# ------------------------------------------------------------------ numerics
-def _search(
-    f: Callable[[float], float], lo: float, hi: float, log_scale: bool = True
-) -> tuple[float, float]:
-    """Minimise ``f`` over ``[exp(lo), exp(hi)]`` (or ``[lo, hi]``): a scan, then Brent.
-
-    The coarse scan guards against the local minima that switching laws produce.
-    """
-    to_x = math.exp if log_scale else float
-    grid = np.linspace(lo, hi, N_SCAN)
-    values = [f(to_x(s)) for s in grid]
-    i = int(np.argmin(values))
-    a, b = grid[max(i - 1, 0)], grid[min(i + 1, N_SCAN - 1)]
-    res = minimize_scalar(lambda s: f(to_x(s)), bounds=(a, b), method="bounded",
-                          options={"xatol": 0.02})  # fmt: skip
-    if res.fun < values[i]:
-        return to_x(float(res.x)), float(res.fun)
-    return to_x(float(grid[i])), float(values[i])
-
-
-def _score(controller: Any, settings: EvalSettings) -> float:
-    try:
-        return mean_rms(rollout(controller, settings))
-    except SimulationDiverged:  # a candidate outside the integrator's range is no optimum
-        return math.inf
-
-
-def _best_c(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-    c, val = _search(lambda c: _score(passive("p", dev.replace(c=c)), s), *LOG_C_RANGE)
-    return {"k": dev.k, "c": c, "mean_rms": val}
-
-
-def _best_kc(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-    def f(x: np.ndarray) -> float:
-        return _score(passive("p", dev.replace(k=math.exp(x[0]), c=math.exp(x[1]))), s)
-
-    start = [math.log(dev.k), math.log(done["best-passive"]["c"])]
-    res = minimize(f, start, method="Nelder-Mead", options=NM_OPTIONS)
-    k, c = (math.exp(v) for v in res.x)
-    return {"k": k, "c": c, "mean_rms": float(res.fun)}
-
-
-def _gain(make: Callable[[float], Any]) -> Callable[..., dict[str, Any]]:
-    def tune(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-        g, val = _search(lambda g: _score(make(dev, g), s), *LOG_GAIN_RANGE)
-        return {"gain": g, "mean_rms": val}
-
-    return tune
-
-
-def _hybrid(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-    deg, val = _search(lambda a: _score(Groundhook("hybrid", False, dev, angle=a), s),
-                       *HYBRID_ANGLE_RANGE, log_scale=False)  # fmt: skip
-    return {"angle": deg, "mean_rms": val}
-
-
-def _per_speed(
-    make: Callable[[np.ndarray], Any], lo: float, hi: float, s: EvalSettings
-) -> tuple[np.ndarray, np.ndarray]:
-    """Minimise the RMS at every speed of ``s`` separately over a value in [lo, hi].
-
-    ``make(values)`` is a controller using ``values[j]`` at speed ``s.grid[j]``.
-    Every candidate table is one batched rollout over the whole grid, on the
-    evaluation's own seeds, so the speeds are scored on common random numbers.
-    Returns the best value and its RMS per speed.
+    Name -> tuner, in table order (the order they run in: a tuner may start from
+    the constants of the laws before it); a law is here when its spec names a
+    ``tuner`` (``agents.registry.ControllerSpec``). The entry point is imported
+    when the tuner is looked up, so listing the names imports nothing.
     """
 
-    def score(values: np.ndarray) -> np.ndarray:
-        try:
-            return np.array([r["rms"] for r in rollout(make(values), s)])
-        except SimulationDiverged:
-            return np.full(len(values), math.inf)
+    def __init__(self, device: str) -> None:
+        self.device = device
 
-    n = len(s.grid)
-    grid = np.linspace(lo, hi, N_SCHEDULE_SCAN)
-    scores = np.array([score(np.full(n, g)) for g in grid])
-    best = grid[np.argmin(scores, axis=0)]
-    best_rms = scores.min(axis=0)
-    step = grid[1] - grid[0]
-    for _ in range(SCHEDULE_REFINE):
-        for d in np.linspace(-step, step, N_SCHEDULE_LOCAL):
-            if d == 0.0:
-                continue
-            values = np.clip(best + d, lo, hi)
-            rms = score(values)
-            better = rms < best_rms
-            best = np.where(better, values, best)
-            best_rms = np.where(better, rms, best_rms)
-        step /= 3.0
-    return best, best_rms
+    def _names(self) -> list[str]:
+        return [s.name for s in registry.specs(device=self.device) if s.tuner is not None]
+
+    def __getitem__(self, name: str) -> Callable[..., dict[str, Any]]:
+        if name not in self._names():
+            raise KeyError(name)
+        return registry.resolve(registry.spec(name).tuner)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
 
 
-def _scheduled_c(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-    speeds = list(s.grid)
-    log_c, rms = _per_speed(lambda v: ScheduledDamping(dev, speeds, np.exp(v)), *LOG_C_RANGE, s)
-    return {"speeds": speeds, "c": np.exp(log_c).tolist(), "rms": rms.tolist(),
-            "mean_rms": float(np.mean(rms))}  # fmt: skip
+#: Name -> tuner(device, settings, already tuned) -> constants (``agents.evaluation.tuners``),
+#: in dependency order: the viscous laws of the controller table that name a tuner.
+TUNERS: Mapping[str, Callable[..., dict[str, Any]]] = TableTuners("viscous")
+#: The MR laws' tuners (``optimise_baselines(..., device="mr")``).
+MR_TUNERS: Mapping[str, Callable[..., dict[str, Any]]] = TableTuners("mr")
 
 
-def _scheduled_angle(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-    speeds = list(s.grid)
-    angle, rms = _per_speed(lambda v: ScheduledGroundhook(dev, speeds, v), *HYBRID_ANGLE_RANGE, s)
-    return {"speeds": speeds, "angle": angle.tolist(), "rms": rms.tolist(),
-            "mean_rms": float(np.mean(rms))}  # fmt: skip
-
-
-#: Name -> tuner(device, settings, already tuned) -> constants; in dependency order.
-TUNERS: dict[str, Callable[..., dict[str, Any]]] = {
-    "best-passive": _best_c,
-    "best-passive-kc": _best_kc,
-    "groundhook-velocity-continuous": _gain(lambda d, g: Groundhook("velocity", True, d, g)),
-    "groundhook-displacement-continuous": _gain(
-        lambda d, g: Groundhook("displacement", True, d, g)
-    ),
-    "groundhook-hybrid": _hybrid,
-    "velocity-feedback": _gain(lambda d, g: VelocityFeedback(d, g)),
-    "passive-scheduled": _scheduled_c,
-    "groundhook-hybrid-scheduled": _scheduled_angle,
-}
-
-
-def _kc_tuner(name: str) -> Callable[..., dict[str, Any]]:
-    def tune(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-        from .kc_laws import TUNERS as KC_TUNERS
-
-        return KC_TUNERS[name](dev, s, done)
-
-    return tune
-
-
-# The variable-stiffness laws (agents.kc_laws), imported only when tuned.
-TUNERS.update({n: _kc_tuner(n) for n in ("passive-kc-scheduled", "kc-retuning")})
-# --- The MR damper's laws (agents.mr_laws, device="mr"): same searches, own cache entries.
-def _mr_constant(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-    from vivenv.physics.mr_scaling import default_scaling
-
-    from .mr_laws import ConstantCommand
-
-    v_max = default_scaling().params.v_max
-    v, val = _search(lambda v: _score(ConstantCommand("p", dev, v), s), 0.0, v_max,
-                     log_scale=False)  # fmt: skip
-    return {"v": v, "mean_rms": val}
-
-
-def _mr_gain(signal: str) -> Callable[..., dict[str, Any]]:
-    def make(dev: SystemParams, g: float) -> Any:
-        from .mr_laws import MRGroundhook
-
-        return MRGroundhook(signal, True, dev, g)
-
-    return _gain(make)
-
-
-#: The MR laws' tuners (``optimise_baselines(..., device="mr")``), keyed as the registry.
-MR_TUNERS: dict[str, Callable[..., dict[str, Any]]] = {
-    "mr-best-constant": _mr_constant,
-    "mr-groundhook-velocity-continuous": _mr_gain("velocity"),
-    "mr-groundhook-displacement-continuous": _mr_gain("displacement"),
-}
-
-
-def tuners(device: str = "viscous") -> dict[str, Callable[..., dict[str, Any]]]:
+def tuners(device: str = "viscous") -> Mapping[str, Callable[..., dict[str, Any]]]:
     """The tuners of ``device``'s laws: ``TUNERS`` (viscous) or ``MR_TUNERS`` ("mr")."""
     if device not in ("viscous", "mr"):
         raise ValueError(f"device must be 'viscous' or 'mr', got {device!r}")
@@ -297,62 +143,6 @@ def _physics(params: SystemParams) -> dict[str, Any]:
     return out
 
 
-@functools.lru_cache(maxsize=1)
-def physics_fingerprint() -> str:
-    """SHA-256 of what the physics does, not of how its code reads.
-
-    Four fixed scenarios of the batched environment step, 60 control steps
-    each, random actions from a fixed seed: semi-active control of the Den
-    Hartog absorber at three flow speeds across lock-in, the same under
-    active control, the seed's stiff absorber with the stretching
-    nonlinearity and the full observation, and the bare beam with a uniform
-    wake. Observations, rewards and the applied damping / force are hashed
-    bit for bit. About 0.1 s once the kernels are compiled.
-    """
-    from vivenv.vector import BeamTMDVecEnv
-
-    speeds = [0.8, 1.0, 1.3]
-    scenarios = (
-        dict(params=tuned_device(SystemParams())),
-        dict(params=tuned_device(SystemParams()), control="active"),
-        dict(params=SystemParams(nonlinearity="stretching"), observation="full"),
-        dict(params=SystemParams(wake="uniform"), absorber="none"),
-    )
-    h = hashlib.sha256()
-    for kwargs in scenarios:
-        venv = BeamTMDVecEnv(3, seed=7, flow_speed=speeds, warmup=2.0, **kwargs)
-        _hash_steps(h, venv, 60, ("damping", "force"))
-    return h.hexdigest()
-
-
-def _hash_steps(h: Any, venv: Any, n_steps: int, keys: tuple[str, ...]) -> None:
-    """Feed ``h`` the reset and ``n_steps`` steps of random actions (seed 11): the
-    observations, rewards and the ``info`` entries ``keys`` of every copy, bit for bit."""
-    rng = np.random.default_rng(11)
-    h.update(venv.reset().tobytes())
-    for _ in range(n_steps):
-        obs, rew, _, infos = venv.step(rng.uniform(-1, 1, (venv.num_envs, 1)).astype(np.float32))
-        h.update(obs.tobytes())
-        h.update(rew.tobytes())
-        h.update(np.array([[i[k] for k in keys] for i in infos]).tobytes())
-
-
-@functools.lru_cache(maxsize=1)
-def mr_fingerprint() -> str:
-    """SHA-256 of the MR damper's env step (``physics_fingerprint``'s idea, ``device="mr"``).
-
-    Three copies across lock-in, 40 control steps of random commands; the
-    observations, rewards and damper forces hashed bit for bit.
-    """
-    from vivenv.vector import BeamTMDVecEnv
-
-    h = hashlib.sha256()
-    venv = BeamTMDVecEnv(3, seed=7, flow_speed=[0.8, 1.0, 1.3], warmup=2.0, device="mr",
-                         params=tuned_device(SystemParams()))  # fmt: skip
-    _hash_steps(h, venv, 40, ("damper_force",))
-    return h.hexdigest()
-
-
 def cache_key(
     settings: EvalSettings, base: SystemParams | None = None, device: str = "viscous"
 ) -> dict[str, Any]:
@@ -373,38 +163,6 @@ def cache_key(
         key["device"] = device
         key["mr_fingerprint"] = mr_fingerprint()
     return json.loads(json.dumps(key, sort_keys=True, default=str))
-
-
-def user_cache() -> Path:
-    """The writable cache file: under ``$VIVENV_CACHE_DIR``, else the user's cache folder."""
-    folder = os.environ.get(CACHE_ENV_VAR)
-    if not folder:
-        try:
-            from platformdirs import user_cache_dir
-
-            folder = user_cache_dir("vivenv")
-        except ImportError:  # platformdirs comes with the rl extra; keep a sane fallback
-            base = os.environ.get("XDG_CACHE_HOME") or os.path.join("~", ".cache")
-            folder = os.path.join(os.path.expanduser(base), "vivenv")
-    return Path(folder) / CACHE_FILE
-
-
-def read_entries(
-    path: Path | str, log: Callable[[str], None] = print, what: str = "tuning cache"
-) -> list[dict[str, Any]]:
-    """The entries of the cache file ``path`` ([] if absent; a warning naming ``what``
-    if unreadable)."""
-    path = Path(path)
-    if not path.is_file():
-        return []
-    try:
-        entries = json.loads(path.read_text()).get("entries", [])
-        if not isinstance(entries, list):
-            raise ValueError("'entries' is not a list")
-        return [e for e in entries if isinstance(e, dict)]
-    except (OSError, ValueError, AttributeError) as err:
-        log(f"warning: ignoring the unreadable {what} {path}: {err}")
-        return []
 
 
 def lookup(
@@ -441,8 +199,6 @@ def load_or_optimise(
     atomically, so concurrent runs never see half a file. ``device="mr"``:
     the MR laws' constants, in entries of their own (``cache_key``).
     """
-    from .files import atomic_write_text
-
     cache = Path(cache) if cache is not None else user_cache()
     key = cache_key(settings, base, device)
     found = lookup(settings, base, (*read_only, cache), log=log, device=device)

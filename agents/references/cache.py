@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from .files import atomic_write_text
-from .tuning import physics_fingerprint, user_cache
+from ..common.files import atomic_write_text
+from ..evaluation.tuning import physics_fingerprint, user_cache
 
 #: The committed histories of the default evaluation: read-only data.
 DEFAULT_FILE = Path(__file__).with_name("reference_histories.json")
@@ -103,7 +103,7 @@ class ReferenceCache:
 
     @staticmethod
     def _entries(path: Path) -> list[dict[str, Any]]:
-        from .tuning import read_entries
+        from ..evaluation.tuning import read_entries
 
         return read_entries(path, what="reference cache")
 

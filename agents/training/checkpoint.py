@@ -39,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-from .files import TMP_PREFIX, atomic_write_text, fsync_dir, fsync_tree
-from .policy import MODEL_FILE, VECNORM_FILE
+from ..common.files import TMP_PREFIX, atomic_write_text, fsync_dir, fsync_tree
+from ..control.policy import MODEL_FILE, VECNORM_FILE
 
 CHECKPOINT_DIR = "checkpoints"
 LATEST_FILE = "latest.json"

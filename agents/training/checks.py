@@ -17,7 +17,7 @@ from typing import Any
 
 from vivenv import validation as V
 
-from .cli import UsageError
+from ..common.cli import UsageError
 
 #: Upper bounds of the size inputs: a typo must not start a week-long run.
 MAX_N_ENVS = 1024
@@ -70,7 +70,7 @@ def trainable_env_ids() -> list[str]:
 
 def hyperparameter_names(algo: str) -> set[str]:
     """The keyword arguments ``-p`` may set for ``algo``."""
-    from .policy import algorithms
+    from ..control.policy import algorithms
 
     params = inspect.signature(algorithms()[algo].__init__).parameters
     return (set(params) - RESERVED_HYPERPARAMS - {"self"}) | EXTRA_HYPERPARAMS.get(algo, set())
@@ -94,7 +94,7 @@ def _mapping(cfg: dict[str, Any], key: str) -> dict[str, Any]:
 
 def check_config(cfg: Any) -> None:
     """Raise ``UsageError`` for the first wrong entry of a resolved config."""
-    from .policy import algorithms
+    from ..control.policy import algorithms
 
     if not isinstance(cfg, dict):
         raise UsageError(f"a config must be a mapping, got {type(cfg).__name__}")
@@ -108,7 +108,7 @@ def check_config(cfg: Any) -> None:
                          f"with -s {missing[0]}=...)")  # fmt: skip
     _check_randomize(cfg)
     if cfg.get("randomize_lag") is not None:
-        from .train_wrappers import check_lag_range
+        from .wrappers import check_lag_range
 
         try:
             check_lag_range(cfg["randomize_lag"])
@@ -162,7 +162,7 @@ def _check_eval(ev: dict[str, Any]) -> None:
 def _check_hyperparams(algo: str, hp: dict[str, Any]) -> None:
     import difflib
 
-    from .policy import algorithms
+    from ..control.policy import algorithms
 
     allowed = hyperparameter_names(algo)
     defaults = {k: p.default for k, p in

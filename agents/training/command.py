@@ -51,15 +51,15 @@ import yaml
 
 from vivenv import SystemParams
 
+from ..common.cli import OneLineParser, UsageError, int_type, one_line, run_main
+from ..control.policy import ENV_SPEC_KEY, MODEL_FILE, env_spec_from_config, read_config
+from ..evaluation.tuning import tuned_device
 from . import checkpoint as ckpt
-from .cli import OneLineParser, UsageError, int_type, one_line, run_main
-from .policy import ENV_SPEC_KEY, MODEL_FILE, env_spec_from_config, read_config
+from .checks import MAX_N_ENVS, MAX_SEED, MAX_TOTAL_TIMESTEPS, check_config
 from .rundir import check_run_dir, prepare_run_dir, repo_path, repo_relative, write_run_files
 from .session import REWARDS, Session, algo_kwargs, make_vec_env  # noqa: F401  (public names)
-from .train_checks import MAX_N_ENVS, MAX_SEED, MAX_TOTAL_TIMESTEPS, check_config
-from .tuning import tuned_device
 
-CONFIG_DIR = Path(__file__).with_name("configs")
+CONFIG_DIR = Path(__file__).parents[1] / "configs"
 DEFAULT_ALGO = "ppo"
 DEFAULT_ENV_ID = "vivenv/BeamTMD-v0"
 DEFAULT_RUN_ROOT = Path("runs")

@@ -18,11 +18,11 @@ from typing import Any
 
 import yaml
 
-from .cli import UsageError
-from .policy import COMMAND_FILE, CONFIG_FILE, MODEL_FILE, SEED_FILE, VERSIONS_FILE
+from ..common.cli import UsageError
+from ..control.policy import COMMAND_FILE, CONFIG_FILE, MODEL_FILE, SEED_FILE, VERSIONS_FILE
 
 #: The repository root: ``command.txt`` is written relative to it.
-REPO_ROOT = Path(__file__).resolve().parents[1]
+REPO_ROOT = Path(__file__).resolve().parents[2]
 #: Distributions whose versions ``versions.json`` records (besides Python).
 VERSIONED = ("vivenv", "numpy", "numba", "gymnasium", "stable-baselines3", "torch")
 
@@ -127,7 +127,7 @@ def prepare_run_dir(run_dir: Path, force: bool = False) -> Path | None:
 
 def write_run_files(run_dir: Path, cfg: dict[str, Any], command: str) -> None:
     """Config, command, seed and software versions: enough to reproduce the run."""
-    from .files import atomic_write_text
+    from ..common.files import atomic_write_text
 
     atomic_write_text(run_dir / CONFIG_FILE, yaml.safe_dump(cfg, sort_keys=False))
     atomic_write_text(run_dir / COMMAND_FILE, command + "\n")

@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from ..common.cli import Interrupted
+from ..control.policy import MODEL_FILE, VECNORM_FILE, algorithms, env_kwargs_from_config
 from . import checkpoint as ckpt
-from .cli import Interrupted
-from .policy import MODEL_FILE, VECNORM_FILE, algorithms, env_kwargs_from_config
 
 #: Reward transforms (config key ``reward``): the env's reward is the interval's
 #: mean squared amplitude, which lets the largest amplitudes (lock-in peak)
@@ -33,7 +33,7 @@ def _linear(start: float) -> Any:
 
 def algo_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
     """The algorithm's constructor arguments, with names mapped to objects."""
-    from .policy import activation
+    from ..control.policy import activation
 
     kw = dict(cfg.get("hyperparams") or {})
     for key in ("learning_rate", "clip_range"):
@@ -111,7 +111,7 @@ def make_vec_env(cfg: dict[str, Any], n_envs: int, seed: int, speeds: list[float
         venv = DummyVecEnv([factory(i) for i in range(n_envs)])
         venv.seed(seed)
     if cfg.get("randomize_lag") is not None:
-        from .train_wrappers import RandomLag
+        from .wrappers import RandomLag
 
         # training: a lag per episode; evaluation: none (tau = 0 passes the clipped
         # action through), wrapped alike so SB3 can sync the normalisation statistics

@@ -55,10 +55,11 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from .rollout import EvalSettings
-from .train import DEFAULT_RUN_ROOT, TrainArgs, resolve
-from .tune_space import KINDS, Dim, UsageError, parse_dim, parse_space, yaml_text
-from .tune_trial import score_policy
+from ..evaluation.rollout import EvalSettings
+from ..training.command import DEFAULT_RUN_ROOT, TrainArgs, resolve
+from .plan import Plan
+from .space import KINDS, Dim, UsageError, parse_dim, parse_space, yaml_text
+from .trial import score_policy
 
 __all__ = ["KINDS", "Dim", "Plan", "TuneArgs", "UsageError", "main", "make_plan", "parse_dim",
            "parse_space", "score_policy"]  # fmt: skip
@@ -122,28 +123,6 @@ class TuneArgs:
     """Trials running at once (default as many as the CPUs allow)."""
 
 
-@dataclass(frozen=True)
-class Plan:
-    """Everything a trial needs, checked and picklable (sent to every worker)."""
-
-    base: TrainArgs
-    dims: dict[str, Dim]
-    routes: dict[str, str]  # key -> "p" (algorithm argument) or "s" (config key)
-    seed: int
-    report_every: int
-    evaluation: EvalSettings
-    run_root: Path
-
-    def train_args(self, seed: int, values: dict[str, Any], name: str) -> TrainArgs:
-        """The ``agents.train`` arguments of one trial (``values`` keyed like ``dims``)."""
-        items = {k: f"{self.dims[k].key}={yaml_text(v)}" for k, v in values.items()}
-        p = [item for k, item in items.items() if self.routes[k] == "p"]
-        s = [item for k, item in items.items() if self.routes[k] == "s"]
-        return replace(self.base, seed=seed, hyperparams=[*self.base.hyperparams, *p],
-                       settings=[*self.base.settings, *s, f"checkpoint_freq={self.report_every}"],
-                       run_root=self.run_root, run_name=name, progress_bar=False)  # fmt: skip
-
-
 def _route(key: str, cfg: dict[str, Any]) -> tuple[str, str]:
     """(``"p"`` or ``"s"``, key): an algorithm argument, or a config key."""
     if key.startswith("hyperparams."):
@@ -156,7 +135,7 @@ def _route(key: str, cfg: dict[str, Any]) -> tuple[str, str]:
         return "s", key
     import inspect
 
-    from .policy import algorithms
+    from ..control.policy import algorithms
 
     if key in inspect.signature(algorithms()[cfg["algo"]].__init__).parameters:
         return "p", key
@@ -274,7 +253,7 @@ def run_tune(plan: Plan, args: TuneArgs, out: Path) -> list[dict[str, Any]]:
         kw["scheduler"] = ASHAScheduler(time_attr="timesteps", max_t=total,
                                         grace_period=min(plan.report_every, total),
                                         reduction_factor=2)  # fmt: skip
-    from .tune_trial import run_trial
+    from .trial import run_trial
 
     trainable = tune.with_resources(tune.with_parameters(run_trial, plan=plan),
                                     {"cpu": args.cpus_per_trial})  # fmt: skip

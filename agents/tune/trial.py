@@ -18,13 +18,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from . import checkpoint
-from .policy import MODEL_FILE, VECNORM_FILE
-from .rollout import EvalSettings
-from .train import command_line, resolve
+from ..control.policy import MODEL_FILE, VECNORM_FILE
+from ..evaluation.rollout import EvalSettings
+from ..training import checkpoint
+from ..training.command import command_line, resolve
 
 if TYPE_CHECKING:
-    from .tune import Plan
+    from .plan import Plan
 
 #: Seconds between looks for a new checkpoint while a trial trains.
 POLL_S = 1.0
@@ -34,8 +34,13 @@ def score_policy(
     cfg: dict[str, Any], model: Path, vecnorm: Path, evaluation: EvalSettings
 ) -> float:
     """Mean RMS of ``eta(1/2)`` of a saved policy over ``evaluation`` (``agents.rollout``)."""
-    from .policy import PolicyController, algorithms, env_kwargs_from_config, env_spec_from_config
-    from .rollout import mean_rms, rollout
+    from ..control.policy import (
+        PolicyController,
+        algorithms,
+        env_kwargs_from_config,
+        env_spec_from_config,
+    )
+    from ..evaluation.rollout import mean_rms, rollout
 
     policy = algorithms()[cfg["algo"]].load(model, device="cpu")
     with open(vecnorm, "rb") as fh:
@@ -71,7 +76,7 @@ def _train_child(cfg: dict[str, Any], run_dir: str, errors: Any) -> None:
         ctypes.CDLL(None).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
-    from .train import train
+    from ..training.command import train
 
     try:
         train(cfg, Path(run_dir), progress_bar=False)
@@ -100,7 +105,7 @@ def run_trial(config: dict[str, Any], plan: Plan) -> None:
     import ray
     from ray import tune
 
-    from .rundir import prepare_run_dir, write_run_files
+    from ..training.rundir import prepare_run_dir, write_run_files
 
     seed = int(config.get("seed", plan.seed))
     values = {k: d.decode(config[k]) for k, d in plan.dims.items()}

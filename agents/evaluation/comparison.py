@@ -1,0 +1,209 @@
+"""One comparison: the controllers loaded and checked, tuned, rolled out, summarised.
+
+``load_controllers`` checks every name before any work (a name of the
+controller table, or a run directory whose model is loaded and bound to the
+evaluation's environment); ``expand_controllers`` and ``group_runs`` expand
+globs and folders of run directories and pool the seeds of one
+configuration; ``run_all`` builds the laws with their tuned constants
+(``agents.evaluation.tuning``), rolls every controller out on the same
+episodes and returns the report (``agents.evaluation.report``). Used by the
+evaluate command and by the robustness suite.
+"""
+
+from __future__ import annotations
+
+import glob
+import json
+import re
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from vivenv.envs.config import V1_KWARGS
+
+from .. import registry
+from ..common.cli import UsageError, one_line
+from ..control.policy import CONFIG_FILE, MODEL_FILE, PolicyController, read_config
+from ..references.planning import plant_only
+from ..registry import make_controller
+from .conditions import Condition
+from .lineup import wanted
+from .report import control_class, summarise
+from .rollout import EvalSettings, rollout
+from .tuning import load_or_optimise, tuned_device
+
+#: Semi-active dampers ``--damper`` selects: env kwargs of v0 and v1.
+DAMPERS = {"v0": {}, "v1": dict(V1_KWARGS)}
+ORACLE = " (oracle)"
+
+
+def load_controllers(names: list[str], settings: EvalSettings) -> dict[str, Any]:
+    """The controllers of ``names`` that need no tuning, loaded and checked; UsageError if not.
+
+    Run directories are loaded (model, statistics, config) and bound to the
+    evaluation's environment here, so a bad one fails before any work.
+    Names that need tuned constants map to None (built by ``run_all``).
+    """
+    from vivenv.vector import BeamTMDVecEnv
+
+    out: dict[str, Any] = {}
+    for name in names:
+        spec = registry.spec(name) if registry.known(name) else None
+        if spec is not None and spec.reference and not plant_only(settings.condition):
+            raise UsageError(f"argument --controllers: {name!r} is a reference on the true "
+                             f"plant: it takes plant changes (--set) only, not noise, lag, "
+                             f"ramps or turbulence ({settings.condition.describe()})")  # fmt: skip
+        if spec is not None and spec.needs_tuning:
+            out[name] = None
+            continue
+        if spec is None and not Path(name).is_dir():
+            raise UsageError(f"argument --controllers: {registry.unknown_message(name)}")
+        try:
+            c = make_controller(name)
+            if isinstance(c, PolicyController):
+                c.env_kwargs = {**trained_damper(name), **c.env_kwargs}
+                kwargs = {**settings.env_kwargs, **c.env_kwargs}
+                probe = BeamTMDVecEnv(1, max_episode_steps=settings.n_steps, **kwargs)
+                try:
+                    c.bind(probe)
+                finally:
+                    probe.close()
+        except Exception as err:  # a corrupt zip raises anything from zipfile to pickle
+            raise UsageError(f"argument --controllers: cannot use {name!r}: "
+                             f"{type(err).__name__}: {one_line(err)}") from None  # fmt: skip
+        out[name] = c
+    return out
+
+
+def trained_damper(run_dir: str) -> dict[str, Any]:
+    """The damping range and map of the env a run was trained on (its env id's defaults).
+
+    A policy must act on the damper it learnt: ``settings.env_kwargs`` (e.g.
+    ``--damper v1``) would otherwise widen its range under it.
+    """
+    import gymnasium as gym
+
+    from vivenv.envs.config import make_config
+
+    path = Path(run_dir)
+    cfg = read_config(path if (path / CONFIG_FILE).is_file() else path.parent)
+    env_id = str(cfg.get("env_id") or "vivenv/BeamTMD-v0")
+    registered = dict(gym.spec(env_id).kwargs) if env_id in gym.registry else {}
+    env_kwargs = {**registered, **(cfg.get("env_kwargs") or {})}
+    d = make_config()
+    return {k: env_kwargs.get(k, getattr(d, k)) for k in ("c_min", "c_max", "damping_map")}
+
+
+def expand_controllers(names: list[str]) -> list[str]:
+    """``names`` with globs expanded and a folder of run directories replaced by them."""
+    out: list[str] = []
+    for name in names:
+        if not registry.known(name) and any(ch in name for ch in "*?["):
+            hits = sorted(glob.glob(name))
+            if not hits:
+                raise UsageError(f"argument --controllers: {name!r} matches no run directory")
+            out += expand_controllers(hits)
+            continue
+        p = Path(name)
+        if not registry.known(name) and p.is_dir() and not (p / MODEL_FILE).is_file():
+            runs = sorted(str(q) for q in p.iterdir() if (q / MODEL_FILE).is_file())
+            if runs:
+                out += runs
+                continue
+        out.append(name)
+    return out
+
+
+def _config_key(run_dir: str) -> str:
+    cfg = {k: v for k, v in read_config(run_dir).items() if k != "seed"}
+    return json.dumps(cfg, sort_keys=True, default=str)
+
+
+def group_runs(names: list[str]) -> dict[str, list[str]]:
+    """Run directories of one configuration (configs equal but for the seed), by label.
+
+    Only groups of two or more runs; the label is the first run's name without
+    its ``_s<seed>`` suffix and with the number of seeds.
+    """
+    groups: dict[str, list[str]] = {}
+    for name in names:
+        if registry.known(name) or not (Path(name) / CONFIG_FILE).is_file():
+            continue
+        groups.setdefault(_config_key(name), []).append(name)
+    out = {}
+    for runs in groups.values():
+        if len(runs) > 1:
+            stem = re.sub(r"_s\d+$", "", Path(runs[0]).name)
+            out[f"{stem} ({len(runs)} seeds)"] = runs
+    return out
+
+
+def run_all(
+    names: list[str],
+    settings: EvalSettings,
+    cache: Path | None = None,
+    ready: dict[str, Any] | None = None,
+    retune: bool = False,
+    design: EvalSettings | None = None,
+    tuned: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Evaluate every controller in ``names`` (plus the two ARR references).
+
+    ``ready``: the output of ``load_controllers`` if the caller checked them already.
+    The tuned baselines are tuned on ``design`` (default: ``settings`` under the
+    nominal condition) or given as ``tuned``; ``retune`` adds them tuned on
+    ``settings`` itself, named ``NAME (oracle)``.
+    """
+    from rich.progress import Progress
+
+    wanted_names = wanted(names)
+    ready = ready if ready is not None else load_controllers(wanted_names, settings)
+    table = [registry.spec(n) for n in wanted_names if registry.known(n)]
+    needs = [s.name for s in table if s.needs_tuning and s.device == "viscous"]
+    needs_mr = [s.name for s in table if s.needs_tuning and s.device == "mr"]
+    design = design if design is not None else replace(settings, condition=Condition())
+    if tuned is None:
+        tuned = load_or_optimise(design, cache=cache) if needs else {}
+        if needs_mr:  # the MR laws' constants: entries of their own (agents.evaluation.tuning)
+            tuned = {**tuned, **load_or_optimise(design, cache=cache, device="mr")}
+    controllers = [ready[n] if ready[n] is not None else make_controller(n, tuned)
+                   for n in wanted_names]  # fmt: skip
+    if retune and needs:
+        oracle = load_or_optimise(settings, cache=cache)
+        for n in (n for n in needs if not registry.spec(n).reference):  # they know the plant
+            c = make_controller(n, oracle)
+            c.name = n + ORACLE
+            controllers.append(c)
+    device = tuned_device()
+    for c in controllers:
+        params = c.env_kwargs.get("params")
+        if isinstance(c, PolicyController) and params != device:
+            print(f"warning: {c.name} was trained on a different system than the current "
+                  f"default device; the comparison is not like for like")  # fmt: skip
+    results: dict[str, list[dict[str, Any]]] = {}
+    info: dict[str, Any] = {}
+    with Progress() as bar:
+        task = bar.add_task("evaluating", total=len(controllers) * settings.n_steps)
+        for c in controllers:
+            bar.update(task, description=f"{c.name:>36s}")
+            results[c.name] = rollout(c, settings, lambda n: bar.advance(task, n))
+            info[c.name] = c.describe()
+    classes = {c.name: control_class(c) for c in controllers}
+    out = {"controllers": summarise(results, info, classes), "tuned": tuned}
+    if retune and needs:
+        out["tuned_oracle"] = oracle
+    return out
+
+
+def settings_of(args: Any) -> EvalSettings:
+    """The evaluation settings of the command's arguments (``EvaluateArgs``); UsageError."""
+    try:
+        cond = Condition(params=tuple(args.sets), noise=args.noise, lag=args.lag,
+                         ramp=args.ramp, turbulence=args.turbulence,
+                         turbulence_time=args.turbulence_time)  # fmt: skip
+        return EvalSettings(speeds=tuple(args.speeds), episodes=args.episodes, seed=args.seed,
+                            warmup=args.warmup, n_steps=args.n_steps, skip=args.skip,
+                            env_kwargs=dict(DAMPERS[args.damper or "v0"]),
+                            condition=cond)  # fmt: skip
+    except ValueError as err:
+        raise UsageError(one_line(err)) from None

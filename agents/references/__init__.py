@@ -1,0 +1,20 @@
+"""References on the true model and state (not deployable): ``optimal`` and ``mpc``.
+
+Modules: ``base`` (the ``Reference`` interface: reading the true state,
+replaying a history), ``optimal`` (the damping history optimised offline
+per episode), ``mpc`` (receding-horizon sampling control), ``planning``
+(batched exact copies of the plant), ``cache`` (the histories, replayed).
+
+Below: their entries in the controller table (``agents.registry``). They
+start from the tuned scheduled hybrid law, so they need its tuned constants.
+"""
+
+from ..registry import ControllerSpec, register
+
+#: The law the references start from / fall back on (a table name).
+WARM_START_LAW = "groundhook-hybrid-scheduled"
+
+for _kind in ("optimal", "mpc"):
+    register(ControllerSpec(_kind, "agents.references.optimal:build", {"kind": _kind},
+                            needs_tuning=True, constants_of=WARM_START_LAW, reference=True))
+del _kind

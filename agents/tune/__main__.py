@@ -1,0 +1,5 @@
+"""``python -m agents.tune``."""
+
+from .command import main
+
+raise SystemExit(main())
