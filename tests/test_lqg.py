@@ -5,9 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from agents.control.lqg import (
-    DAMPING_LEVELS,
-    LQG,
+from agents.control.lqg import DAMPING_LEVELS, LQG
+from agents.control.lqg_design import (
     design,
     dlqr,
     kalman_prior,

@@ -53,7 +53,8 @@ from vivenv.physics.mr_scaling import default_scaling
 from vivenv.physics.statespace import SENSORS
 
 from .base import Controller
-from .lqg import LQG, sampled_noise, zoh
+from .lqg import LQG
+from .lqg_design import sampled_noise, zoh
 
 MR_MODES = ("clipped", "continuous", "lyapunov")
 

@@ -28,8 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from ..common.cache import read_entries, user_cache
 from ..common.files import atomic_write_text
-from ..evaluation.tuning import physics_fingerprint, user_cache
+from ..common.fingerprint import physics_fingerprint
 
 #: The committed histories of the default evaluation: read-only data.
 DEFAULT_FILE = Path(__file__).with_name("reference_histories.json")
@@ -103,8 +104,6 @@ class ReferenceCache:
 
     @staticmethod
     def _entries(path: Path) -> list[dict[str, Any]]:
-        from ..evaluation.tuning import read_entries
-
         return read_entries(path, what="reference cache")
 
     def get(self, key: dict[str, Any], shape: tuple[int, int]) -> np.ndarray | None:

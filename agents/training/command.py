@@ -50,10 +50,10 @@ from typing import Any
 import yaml
 
 from vivenv import SystemParams
+from vivenv.physics.tmd import tuned_device
 
 from ..common.cli import OneLineParser, UsageError, int_type, one_line, run_main
 from ..control.policy import ENV_SPEC_KEY, MODEL_FILE, env_spec_from_config, read_config
-from ..evaluation.tuning import tuned_device
 from . import checkpoint as ckpt
 from .checks import MAX_N_ENVS, MAX_SEED, MAX_TOTAL_TIMESTEPS, check_config
 from .rundir import check_run_dir, prepare_run_dir, repo_path, repo_relative, write_run_files
