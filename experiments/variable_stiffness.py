@@ -15,7 +15,7 @@ step), ``summary.csv`` (RMS midspan amplitude over the way up and the way
 down per controller).
 
 The tuned constants come from the agents' tuning cache (committed
-``agents/tuned_baselines.json``); a law without them is left out.
+``agents/evaluation/tuned_baselines.json``); a law without them is left out.
 ``--quick``: a seconds-long smoke test (short ramp, the retuning law with
 untuned constants ratio 1, angle 45 degrees).
 

@@ -386,13 +386,13 @@ def test_a_physics_change_retunes(tmp_path, monkeypatch) -> None:
 def test_committed_tuning_cache_matches_the_default_evaluation() -> None:
     # A clean checkout must not spend minutes re-tuning: the committed cache holds
     # the default evaluation of the current physics. Fails after a physics change
-    # until `python -m agents.evaluate --tuning-cache agents/tuned_baselines.json` has
+    # until `python -m agents.evaluate --tuning-cache agents/evaluation/tuned_baselines.json` has
     # rewritten it (without that option new entries go to the user's cache).
     entries = json.loads(tuning.DEFAULT_CACHE.read_text())["entries"]
     key = tuning.cache_key(EvalSettings())
     entry = next((e for e in entries if e["key"] == key), None)
-    assert entry is not None, ("agents/tuned_baselines.json is stale: run python -m "
-                               "agents.evaluate --tuning-cache agents/tuned_baselines.json")
+    assert entry is not None, ("agents/evaluation/tuned_baselines.json is stale: run python -m "
+                               "agents.evaluate --tuning-cache agents/evaluation/tuned_baselines.json")
     assert set(tuning.TUNERS) <= set(entry["values"])
 
 

@@ -307,7 +307,7 @@ def _git(*args: str) -> str:
 
 def test_evaluate_on_a_new_grid_leaves_the_checkout_clean(tmp_path) -> None:
     # A grid no cache holds: the baselines are tuned (a few seconds at this size)
-    # and stored in the user's cache, never in agents/tuned_baselines.json.
+    # and stored in the user's cache, never in agents/evaluation/tuned_baselines.json.
     if shutil.which("git") is None or not (REPO / ".git").exists():
         pytest.skip("needs a git checkout")
     committed = tuning.DEFAULT_CACHE.read_bytes()

@@ -1,4 +1,4 @@
-"""Classical laws and the committed policy of the variable-stiffness absorber (agents.kc_laws)."""
+"""Classical laws and the committed policy of the variable-stiffness absorber (agents.control.stiffness)."""
 
 from __future__ import annotations
 

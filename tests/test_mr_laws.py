@@ -1,4 +1,4 @@
-"""The MR damper's control laws (``agents.mr_laws``) and their tuning-cache keys."""
+"""The MR damper's control laws (``agents.control.mr``) and their tuning-cache keys."""
 
 from __future__ import annotations
 

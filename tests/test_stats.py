@@ -1,4 +1,4 @@
-"""The interval estimators of agents.stats against closed forms and known cases."""
+"""The interval estimators of agents.evaluation.stats against closed forms and known cases."""
 
 from __future__ import annotations
 

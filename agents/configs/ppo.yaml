@@ -1,6 +1,6 @@
 # PPO hyperparameters, keyed by environment id; the env entry is merged over
 # `default`. Values are plain YAML: names (activation_fn, "lin_<x>" schedules)
-# are mapped explicitly in agents/train.py, never evaluated.
+# are mapped explicitly in agents/training/session.py, never evaluated.
 default:
   n_envs: 16
   total_timesteps: 1000000

@@ -147,7 +147,7 @@ class Controller:
                 f"n_obs={len(self.info.obs_names)}, got {obs.shape}"
             )
         batch = np.atleast_2d(obs) * self.info.obs_scale
-        # (B,) for one action entry, (B, 2) for semi-active-kc (agents.kc_laws)
+        # (B,) for one action entry, (B, 2) for semi-active-kc (agents.control.stiffness)
         action = self._act(batch).astype(np.float32).reshape(batch.shape[0], -1)
         return (action[0] if obs.ndim == 1 else action), None
 

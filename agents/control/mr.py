@@ -8,7 +8,7 @@ dashpot). The laws:
 
 - ``ConstantCommand``: a fixed command (passive-off ``v = 0``, passive-on
   ``v = v_max``, or the best constant, tuned on the design grid);
-- ``MRGroundhook``: the groundhook laws of ``agents.controllers.Groundhook``
+- ``MRGroundhook``: the groundhook laws of ``agents.control.groundhook.Groundhook``
   mapped to a command. On-off: ``v_max`` when ``v_rel x <= 0`` (a damper
   force, whose sign follows ``v_rel`` post-yield, then opposes the
   structure's signal ``x``), else 0. Continuous: the ideal force ``g |x|``
@@ -20,7 +20,7 @@ dashpot). The laws:
   its rate is ``f eta'(xi_d)``; the law turns the coil on when that is
   negative, ``v = v_max H(-f eta'(xi_d))``. The absorber sits at midspan,
   so ``eta'(xi_d)`` is the measured ``eta_dot`` (other positions refused);
-- ``MRClippedOptimal``: the LQG designs of ``agents.lqg`` (the desired
+- ``MRClippedOptimal``: the LQG designs of ``agents.control.lqg`` (the desired
   damper force ``f_c`` of the semi-active design, on the plant without
   dashpot with the damper force as an ideal input) with a Kalman filter
   whose input is the *measured* damper force (over each interval the mean
@@ -37,7 +37,7 @@ dashpot). The laws:
     closed loop) and ``B`` the damper force's input.
 
 At ``f = 0`` the clipped laws switch on if a force is wanted (``f_c v_rel >
-0``), as ``agents.lqg`` does. ``f_cap`` is the scaling's force capacity
+0``), as ``agents.control.lqg`` does. ``f_cap`` is the scaling's force capacity
 (``mr_scaling.default_scaling().force_capacity``, 0.568).
 """
 
@@ -180,7 +180,7 @@ class MRClippedOptimal(LQG):
     """Clipped-optimal, modified clipped-optimal and Lyapunov laws on the MR damper.
 
     ``mode`` in ``MR_MODES`` (module docstring). The LQG design is
-    ``agents.lqg.design`` at ``u_design`` (semi-active: plant without
+    ``agents.control.lqg.design`` at ``u_design`` (semi-active: plant without
     dashpot, damper force input); the filter is driven by the measured force.
     """
 

@@ -9,7 +9,7 @@ A run directory holds::
     command.txt        the command that reproduces it, run from the repository root
     seed.txt           the seed
     versions.json      git commit and package versions it was trained with
-    checkpoints/       the last checkpoint of the training (``agents.checkpoint``),
+    checkpoints/       the last checkpoint of the training (``agents.training.checkpoint``),
                        which ``python -m agents.train --resume`` continues from
 
 ``model.zip`` is written last: a run directory without it is unfinished.

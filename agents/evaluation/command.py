@@ -27,7 +27,7 @@ discarded, the last 600 (15 time units, ~21 periods) are the "steady part".
 Two episodes per speed (seeds ``seed + i``). Amplitudes are sampled at the
 control instants (~29 per period).
 
-Conditions (``agents.conditions``, ``docs/evaluation.md``): ``--set NAME=VALUE``
+Conditions (``agents.evaluation.conditions``, ``docs/evaluation.md``): ``--set NAME=VALUE``
 or ``NAME=xFACTOR`` (repeatable) changes the plant, ``--noise STD`` (in
 units of the observation: ``eta_ref`` for ``eta``), ``--lag TAU``, ``--ramp
 LO:HI:DURATION`` (up and back down; the grid becomes ``LO``) and
@@ -35,12 +35,12 @@ LO:HI:DURATION`` (up and back down; the grid becomes ``LO``) and
 actuator and the flow. Every controller keeps the constants it was tuned
 with on the nominal system; ``--retune`` adds the tuned baselines tuned on
 the evaluated condition itself, named ``NAME (oracle)``.
-``--suite robustness`` runs the fixed conditions of ``agents.suite``
+``--suite robustness`` runs the fixed conditions of ``agents.evaluation.suite``
 (``--quick``: a small version). ``--damper v1`` evaluates the semi-active
 laws on ``vivenv/BeamTMD-v1``'s damper (``c`` in [0.05, 18], log map; the
 suite's); a trained policy always runs on the damper it was trained with.
 
-Statistics (``agents.stats``): per controller, the interquartile mean of the
+Statistics (``agents.evaluation.stats``): per controller, the interquartile mean of the
 per-episode RMS divided by the best passive design's on the same episode,
 its 95 % stratified-bootstrap interval (strata: the speeds) and the
 probability of improvement over ``--baseline``. Several run directories of
@@ -50,7 +50,7 @@ into one entry named after them (``ppo_BeamTMD-v0 (5 seeds)``).
 
 Every argument, the output folder, the tuning cache and each run directory
 (its model loaded and checked against the evaluation's environment) are
-checked before the evaluation starts; see ``agents.cli`` for the exit codes.
+checked before the evaluation starts; see ``agents.common.cli`` for the exit codes.
 The tuned baselines come from the committed ``agents/evaluation/tuned_baselines.json``
 or the user's cache (``agents.evaluation.tuning``); ``--tuning-cache`` names another
 file (e.g. under ``--out``).
@@ -129,7 +129,7 @@ class EvaluateArgs:
     ``results/<suite>`` (``results/<suite>-quick``)."""
     tuning_cache: Path | None = None
     """Writable JSON cache of the tuned baselines (default ``tuning.user_cache()``); the
-    committed ``agents/tuned_baselines.json`` is read first in any case."""
+    committed ``agents/evaluation/tuned_baselines.json`` is read first in any case."""
     plot: bool = True
     """Write the plot."""
     sets: list[str] = field(default_factory=list)
@@ -153,7 +153,7 @@ class EvaluateArgs:
     damper: str | None = None
     """Semi-active damper of the classical laws: v0 (default) or v1 (the suite's)."""
     device: str = "viscous"
-    """``mr``: compare the MR damper's laws (``agents.mr_laws``) with their viscous
+    """``mr``: compare the MR damper's laws (``agents.control.mr``) with their viscous
     counterparts (default output ``results/mr``)."""
     baseline: str = REF_BEST
     """Controller the probability of improvement is measured against."""

@@ -1,7 +1,7 @@
 """Evaluation conditions: plant mismatch, sensor noise, actuator lag, flow ramps, turbulence.
 
 A ``Condition`` says how the evaluated system differs from the one every
-controller was designed (tuned, trained) for. ``agents.rollout`` applies it
+controller was designed (tuned, trained) for. ``agents.evaluation.rollout`` applies it
 to its batched environment through ``BatchConditions``; ``wrap_env`` applies
 the same condition to a single ``BeamTMDEnv`` with the Gymnasium wrappers of
 ``vivenv.wrappers``. Both draw from the same seeded streams, so copy ``i`` of

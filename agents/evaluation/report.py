@@ -184,7 +184,7 @@ def report_statistics(
     seed: int = 0,
     n_resamples: int = stats.N_RESAMPLES,
 ) -> dict[str, Any]:
-    """``agents.stats.summary`` per controller and per group of runs (seeds pooled)."""
+    """``agents.evaluation.stats.summary`` per controller and per group of runs (seeds pooled)."""
     base = episode_scores(controllers, [baseline])
     entries = {name: [name] for name in controllers} | groups
     out = {}

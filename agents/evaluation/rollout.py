@@ -1,7 +1,7 @@
 """Batched evaluation of one controller over a flow-speed grid.
 
 One ``BeamTMDVecEnv`` holds a copy per (speed, episode) under the settings'
-condition (``agents.conditions``: plant, noise, lag, flow); every copy starts
+condition (``agents.evaluation.conditions``: plant, noise, lag, flow); every copy starts
 from a developed state (``warmup`` time units with the device's passive
 damping ``params.c``), runs ``n_steps`` control steps, and the first
 ``skip`` of them are discarded as the controller's transient. The metrics
@@ -48,7 +48,7 @@ class EvalSettings:
         ``BeamTMDEnv`` keyword arguments under the controller's own (e.g. the
         damping range, ``vivenv.envs.config.V1_KWARGS``).
     condition : Condition
-        How the evaluated system differs from the design (``agents.conditions``);
+        How the evaluated system differs from the design (``agents.evaluation.conditions``);
         nominal by default. With a ramp, every episode starts at its ``lo``
         and ``speeds`` is ignored (one row).
     """
@@ -156,7 +156,7 @@ def rollout(
         so ``mean_rms`` of such a controller is inf too. ``stroke``,
         ``energy`` and ``power`` cover the steps before the failure.
         ``rms_episodes``: the RMS of each episode (inf if it failed), for the
-        statistics over seeds and episodes (``agents.stats``). ``force_rms``:
+        statistics over seeds and episodes (``agents.evaluation.stats``). ``force_rms``:
         the RMS actuator force over the steady part (0 for semi-active and
         passive devices), the active controllers' effort.
     """

@@ -8,7 +8,7 @@ a hash of short fixed trajectories of the environment step), and recomputed
 when any of that differs. A refactor that keeps every bit keeps the cache;
 any change of the dynamics, the integrator or the step invalidates it.
 
-Cache files. The committed ``agents/tuned_baselines.json`` (``DEFAULT_CACHE``,
+Cache files. The committed ``agents/evaluation/tuned_baselines.json`` (``DEFAULT_CACHE``,
 the default evaluation) is read-only data, looked up first; new entries go
 to the user's cache, ``$VIVENV_CACHE_DIR/tuned_baselines.json`` if that
 variable is set, else ``platformdirs.user_cache_dir("vivenv")`` (``user_cache``),
@@ -24,7 +24,7 @@ controllers therefore drive the Den Hartog-tuned absorber (same mass,
 ("best-passive") is computed on that same device; "best-passive-kc" frees
 ``k`` too.
 
-The MR damper (``device="mr"``, ``agents.mr_laws``): its laws' constants
+The MR damper (``device="mr"``, ``agents.control.mr``): its laws' constants
 (best constant command, continuous groundhook gains; ``MR_TUNERS``) are
 tuned on the same design conditions, in cache entries of their own: the key
 adds ``device`` and ``mr_fingerprint`` (the MR env step's hash), so the

@@ -2,7 +2,7 @@
 
 Not deployable controllers: both read the simulator's exact state (all
 modes, the wake, the absorber) and plan on an exact copy of the plant
-(``agents.planning``). They bound from above the best RMS a semi-active
+(``agents.references.planning``). They bound from above the best RMS a semi-active
 controller can reach on the evaluation (every search is local), so the
 evaluation can report each controller's optimality gap.
 
@@ -25,7 +25,7 @@ evaluation can report each controller's optimality gap.
 
 Both run on the semi-active damper of ``vivenv/BeamTMD-v1`` (``c`` in [0.05, 18],
 log map, the widest any controller here uses) and the Den Hartog device.
-The histories are cached (``agents.reference_cache``): a repeated evaluation
+The histories are cached (``agents.references.cache``): a repeated evaluation
 replays them.
 """
 
@@ -50,7 +50,7 @@ def _check_int(name: str, value: Any, low: int) -> None:
 class Reference(Controller):
     """Base: a controller that reads the true state of the env it acts on.
 
-    ``agents.rollout`` calls ``attach(venv, rows, settings)`` after ``bind``:
+    ``agents.evaluation.rollout`` calls ``attach(venv, rows, settings)`` after ``bind``:
     the reference then reads ``venv.get_state(i)`` of its ``rows`` and knows
     the evaluation's window (``settings.skip``, ``settings.n_steps``).
     """

@@ -10,8 +10,8 @@ physics code does), ``REFERENCE_VERSION`` (the search code), and a SHA-256
 of the true states the episodes start from (so a replay can only meet the
 episodes it was computed on).
 
-Files, as the tuning cache (``agents.tuning``): the committed
-``agents/reference_histories.json`` (the default evaluation's entries) is
+Files, as the tuning cache (``agents.evaluation.tuning``): the committed
+``agents/references/reference_histories.json`` (the default evaluation's entries) is
 read-only and looked up first; new entries go to
 ``reference_histories.json`` beside the user's tuning cache
 (``$VIVENV_CACHE_DIR`` or the platformdirs cache folder).
@@ -73,7 +73,7 @@ class ReferenceCache:
     ----------
     path : Path, optional
         The writable file (default: ``reference_histories.json`` beside
-        ``tuning.user_cache()``).
+        ``agents.common.cache.user_cache()``).
     read_only : tuple of Path
         Looked up first, never written (default: the committed file).
     """

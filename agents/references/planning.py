@@ -152,7 +152,7 @@ class Planner:
 
 
 def plant_only(condition: Any) -> bool:
-    """True if ``condition`` (``agents.conditions.Condition``) changes the plant at most.
+    """True if ``condition`` (``agents.evaluation.conditions.Condition``) changes the plant at most.
 
     A planner on the env's model knows plant changes (they are the env's), not
     sensor noise, actuator lag or a flow that varies on its own.

@@ -53,9 +53,9 @@ HYPERPARAM_RANGES: dict[str, tuple[float, float, bool]] = {
     "vf_coef": (0.0, math.inf, False), "action_noise_std": (0.0, math.inf, False),
     "learning_rate": (0.0, math.inf, False), "clip_range": (0.0, math.inf, False),
 }  # fmt: skip
-#: Hyperparameters that also take a string (``agents.train.algo_kwargs``, SB3's "auto").
+#: Hyperparameters that also take a string (``agents.training.session.algo_kwargs``, SB3's "auto").
 STRING_OK = frozenset({"learning_rate", "clip_range", "ent_coef", "target_entropy"})
-#: Hyperparameters of ours, mapped in ``agents.train.algo_kwargs``.
+#: Hyperparameters of ours, mapped in ``agents.training.session.algo_kwargs``.
 EXTRA_HYPERPARAMS = {"sac": {"action_noise_std"}, "td3": {"action_noise_std"}}
 
 

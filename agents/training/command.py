@@ -14,7 +14,7 @@ Hyperparameters live in ``agents/configs/<algo>.yaml``, keyed by environment
 id with a ``default`` entry (the env entry is merged over it). Every run
 directory receives the model, the VecNormalize statistics, the resolved
 config, the command that reproduces it (from the repository root), the seed
-and the software versions (see ``agents.policy``). An existing non-empty run
+and the software versions (see ``agents.control.policy``). An existing non-empty run
 directory is refused unless ``--force``.
 
 ``--from-run`` starts from the resolved config of a run; ``--seed``,
@@ -24,14 +24,14 @@ directory is refused unless ``--force``.
 
 Faults. Every argument, the YAML files and the config they resolve to are
 checked, and the environments and the model are built, before the run
-directory is written (``agents.cli`` lists the exit codes). Training saves a
+directory is written (``agents.common.cli`` lists the exit codes). Training saves a
 checkpoint every ``checkpoint_freq`` timesteps (config entry, or
 ``--checkpoint-freq``; 0: only on a signal) and on SIGINT/SIGTERM, then
 exits 130/143 naming the command that continues it::
 
     python -m agents.train --resume runs/ppo_BeamTMD-v0_s0
 
-``--resume`` continues from the last checkpoint (``agents.checkpoint``) to
+``--resume`` continues from the last checkpoint (``agents.training.checkpoint``) to
 the configured total; a run killed outright loses at most one checkpoint
 interval. ``--force`` moves an existing run directory aside (to
 ``<run>.old<k>``, printed) instead of deleting anything.
@@ -184,7 +184,7 @@ def resolve(args: TrainArgs) -> dict[str, Any]:
 
     Raises ValueError for options that would be ignored: ``-s`` of a key
     with its own option, and with ``from_run`` the ones the run fixes; and
-    (``UsageError``, a ValueError) for a config ``train_checks.check_config``
+    (``UsageError``, a ValueError) for a config ``agents.training.checks.check_config``
     rejects.
     """
     settings = parse_overrides(args.settings)
@@ -307,9 +307,9 @@ def train(
 ) -> Path:
     """Train according to the resolved ``cfg``; write model and statistics into ``run_dir``.
 
-    Checkpoints go to ``run_dir/checkpoints`` (``agents.checkpoint``).
+    Checkpoints go to ``run_dir/checkpoints`` (``agents.training.checkpoint``).
     ``resume``: continue from the last checkpoint there (from scratch if there
-    is none). Raises ``agents.cli.Interrupted`` after SIGINT/SIGTERM (the
+    is none). Raises ``agents.common.cli.Interrupted`` after SIGINT/SIGTERM (the
     checkpoint is saved; in the main thread only).
     """
     record = ckpt.latest(Path(run_dir)) if resume else None

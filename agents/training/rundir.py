@@ -3,7 +3,7 @@
 ``agents.train`` writes, beside the model, ``config.yaml`` (the resolved
 configuration), ``command.txt`` (the command that reproduces it, from the
 repository root), ``seed.txt`` and ``versions.json`` (git commit and package
-versions). See ``agents.policy`` for the layout.
+versions). See ``agents.control.policy`` for the layout.
 """
 
 from __future__ import annotations

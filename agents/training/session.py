@@ -2,7 +2,7 @@
 
 ``Session(cfg)`` builds everything without writing a file, so a config that
 cannot be trained fails before its run directory exists; ``Session.run``
-trains into a run directory with checkpoints (``agents.checkpoint``) and
+trains into a run directory with checkpoints (``agents.training.checkpoint``) and
 writes the final model and statistics there. ``Session(cfg, checkpoint=...)``
 continues a run from a checkpoint folder.
 """
@@ -146,9 +146,9 @@ class Session:
     Parameters
     ----------
     cfg : dict
-        A resolved config (``agents.train.resolve``).
+        A resolved config (``agents.training.command.resolve``).
     checkpoint : Path, optional
-        A checkpoint folder (``agents.checkpoint``) to continue from. The
+        A checkpoint folder (``agents.training.checkpoint``) to continue from. The
         training env is then seeded ``seed + <steps done>``, so the resumed
         run does not replay the episodes it started with.
     """

@@ -17,7 +17,7 @@ again with ``python -m agents.train --from-run <out>/runs/<best>``, or its
 seeds with ``python -m agents.tune --from-run ... --seeds 0 1 2``).
 
 Objective. ``score`` is the evaluation's mean RMS of ``eta(1/2)``
-(``agents.rollout.mean_rms``, lower is better; inf if an episode failed) of
+(``agents.evaluation.rollout.mean_rms``, lower is better; inf if an episode failed) of
 the trained policy on a small grid (``--eval-speeds``, ``--eval-episodes``,
 ``--eval-steps``, ``--eval-warmup``; the last 60 % of the steps are
 measured), the same for every trial. Not the training reward: the reward is

@@ -5,9 +5,9 @@ Training runs in a child process of the trial, so that scoring a checkpoint
 change the training's random numbers: a seed's run is the same whether or
 not it was scored on the way, and its ``command.txt`` reproduces it.
 
-The score is the evaluation's mean RMS of ``eta(1/2)`` (``agents.rollout``)
+The score is the evaluation's mean RMS of ``eta(1/2)`` (``agents.evaluation.rollout``)
 of the saved policy; checkpoints are those ``agents.train`` writes every
-``checkpoint_freq`` timesteps (``agents.checkpoint``).
+``checkpoint_freq`` timesteps (``agents.training.checkpoint``).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ POLL_S = 1.0
 def score_policy(
     cfg: dict[str, Any], model: Path, vecnorm: Path, evaluation: EvalSettings
 ) -> float:
-    """Mean RMS of ``eta(1/2)`` of a saved policy over ``evaluation`` (``agents.rollout``)."""
+    """Mean RMS of ``eta(1/2)`` of a saved policy over ``evaluation`` (``agents.evaluation.rollout``)."""
     from ..control.policy import (
         PolicyController,
         algorithms,
@@ -51,7 +51,7 @@ def score_policy(
 
 
 def _checkpoints(run_dir: Path, seen: set[int]) -> list[tuple[int, Path, Path]]:
-    """The run's latest checkpoint (``agents.checkpoint``) if it is new, else nothing.
+    """The run's latest checkpoint (``agents.training.checkpoint``) if it is new, else nothing.
 
     ``agents.train`` keeps one checkpoint, written atomically and named by
     ``latest.json``; a checkpoint replaced while it is scored raises OSError in
@@ -68,7 +68,7 @@ def _checkpoints(run_dir: Path, seen: set[int]) -> list[tuple[int, Path, Path]]:
 
 
 def _train_child(cfg: dict[str, Any], run_dir: str, errors: Any) -> None:
-    """Body of the training process: ``agents.train.train``, errors sent back as text."""
+    """Body of the training process: ``agents.training.command.train``, errors sent back as text."""
     import ctypes
     import signal
 
