@@ -21,11 +21,11 @@ import statistics
 import time
 from dataclasses import asdict
 
-from agents.references.mpc import MPC, MPCSettings
-from agents.references import WARM_START_LAW
-from agents.registry import make_controller
 from agents.evaluation.rollout import DEFAULT_SPEEDS, EvalSettings, mean_rms, rollout
 from agents.evaluation.tuning import lookup
+from agents.references import WARM_START_LAW
+from agents.references.mpc import MPC, MPCSettings
+from agents.registry import make_controller
 
 WARMUP_STEPS = 5
 
@@ -51,7 +51,8 @@ def main() -> None:
     args = p.parse_args()
     tuned = lookup(EvalSettings(), log=lambda _: None)
     if WARM_START_LAW not in tuned:
-        raise SystemExit("the committed tuned baselines are missing (agents/evaluation/tuned_baselines.json)")
+        raise SystemExit("the committed tuned baselines are missing "
+                         "(agents/evaluation/tuned_baselines.json)")
     print(f"mpc defaults: {asdict(MPCSettings())}")
     measure((1.0,), 1, args.steps, tuned)
     measure(DEFAULT_SPEEDS, 2, args.steps, tuned)

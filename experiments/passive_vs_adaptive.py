@@ -91,8 +91,8 @@ def own_evaluation(quick: bool) -> dict[str, Any]:
     steps), not a result. Never writes into ``agents/``.
     """
     from agents.evaluation.command import DEFAULT_POLICY
-    from agents.registry import CLASSICAL, make_controller
     from agents.evaluation.rollout import EvalSettings, mean_rms, rollout
+    from agents.registry import CLASSICAL, make_controller
 
     if quick:
         settings = EvalSettings(speeds=(0.9, 1.1), episodes=1, warmup=2.0, n_steps=20, skip=5)

@@ -60,9 +60,9 @@ class Args(ExperimentArgs):
 def controllers(quick: bool) -> list[Any]:
     """The policy (if committed), the retuning law and the fixed-spring reference."""
     from agents.control.stiffness import RetuningKC
-    from agents.registry import make_controller
     from agents.evaluation.rollout import EvalSettings
     from agents.evaluation.tuning import DEFAULT_CACHE, lookup, tuned_device
+    from agents.registry import make_controller
 
     tuned = lookup(EvalSettings(), files=(DEFAULT_CACHE,), log=lambda _: None)
     out = []

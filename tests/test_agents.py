@@ -392,7 +392,8 @@ def test_committed_tuning_cache_matches_the_default_evaluation() -> None:
     key = tuning.cache_key(EvalSettings())
     entry = next((e for e in entries if e["key"] == key), None)
     assert entry is not None, ("agents/evaluation/tuned_baselines.json is stale: run python -m "
-                               "agents.evaluate --tuning-cache agents/evaluation/tuned_baselines.json")
+                               "agents.evaluate --tuning-cache "
+                               "agents/evaluation/tuned_baselines.json")
     assert set(tuning.TUNERS) <= set(entry["values"])
 
 

@@ -1,4 +1,5 @@
-"""Classical laws and the committed policy of the variable-stiffness absorber (agents.control.stiffness)."""
+"""Classical laws and the committed policy of the variable-stiffness absorber
+(agents.control.stiffness)."""
 
 from __future__ import annotations
 

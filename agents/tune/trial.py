@@ -33,7 +33,8 @@ POLL_S = 1.0
 def score_policy(
     cfg: dict[str, Any], model: Path, vecnorm: Path, evaluation: EvalSettings
 ) -> float:
-    """Mean RMS of ``eta(1/2)`` of a saved policy over ``evaluation`` (``agents.evaluation.rollout``)."""
+    """Mean RMS of ``eta(1/2)`` of a saved policy over ``evaluation``
+    (``agents.evaluation.rollout``)."""
     from ..control.policy import (
         PolicyController,
         algorithms,
