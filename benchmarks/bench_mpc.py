@@ -1,6 +1,6 @@
 """Cost of the ``mpc`` reference per control step, at its default settings.
 
-Times ``agents.references.MPC`` live (no cache) on the evaluation's default
+Times ``agents.references.mpc.MPC`` live (no cache) on the evaluation's default
 system (the Den Hartog device on the ``vivenv/BeamTMD-v1`` damper, the
 scheduled hybrid groundhook law as the tail), planning at every step
 (``skip = 0``: the whole episode is the window), for one episode at

@@ -90,7 +90,7 @@ def own_evaluation(quick: bool) -> dict[str, Any]:
     exists. ``quick``: a seconds-long smoke test (two speeds, 20 control
     steps), not a result. Never writes into ``agents/``.
     """
-    from agents.evaluation.command import DEFAULT_POLICY
+    from agents.evaluation.lineup import DEFAULT_POLICY
     from agents.evaluation.rollout import EvalSettings, mean_rms, rollout
     from agents.registry import CLASSICAL, make_controller
 
