@@ -42,14 +42,15 @@ from .._numba_cache import drop_stale
 from ..physics import kernels as K
 from ..physics.integrate import SimulationDiverged, Simulator
 from ..physics.model import M_PHI_MID, M_PHI_TMD, KernelModel, state_offsets
+from . import actions as A
 from . import config as C
 from . import stiffness as S
 
-# These kernels inline physics.kernels, physics.model and config.damping_of_action.
+# These kernels inline physics.kernels, physics.model and actions.damping_of_action.
 _HERE = Path(__file__).resolve().parent
 drop_stale(_HERE, "batch.*.nb[ic]",
            [_HERE.parent / "physics" / "kernels.py", _HERE.parent / "physics" / "model.py",
-            _HERE / "config.py"])  # fmt: skip
+            _HERE / "actions.py"])  # fmt: skip
 
 #: Settings the compiled step reads, one record per environment (``step_config``).
 STEP_CONFIG = np.dtype(
@@ -210,8 +211,8 @@ def _put(o, j, v):
     return False
 
 
-_damping_of_action = njit(cache=True)(C.damping_of_action)
-_action_of_damping = njit(cache=True)(C.action_of_damping)
+_damping_of_action = njit(cache=True)(A.damping_of_action)
+_action_of_damping = njit(cache=True)(A.action_of_damping)
 
 
 @njit(cache=True)

@@ -42,7 +42,7 @@ _HERE = Path(__file__).resolve().parent
 _PHYS = _HERE.parent / "physics"
 drop_stale(_HERE, "batch_mr.*.nb[ic]",
            [_PHYS / "kernels.py", _PHYS / "kernels_mr.py", _PHYS / "mr_damper.py",
-            _PHYS / "model.py", _HERE / "batch.py", _HERE / "config.py"])  # fmt: skip
+            _PHYS / "model.py", _HERE / "batch.py", _HERE / "actions.py"])  # fmt: skip
 drop_stale(_PHYS, "kernels_mr.*.nb[ic]",
            [_PHYS / "kernels.py", _PHYS / "mr_damper.py", _PHYS / "model.py"])  # fmt: skip
 

@@ -39,10 +39,10 @@ from ..physics import kernels as K
 from ..physics import kernels_soa as KS
 from . import batch as BT
 
-# These kernels (and kernels_soa's) inline kernels, kernels_soa, model, batch and config.
+# These kernels (and kernels_soa's) inline kernels, kernels_soa, model, batch and actions.
 _HERE = Path(__file__).resolve().parent
 _DEPS = [_HERE.parent / "physics" / n for n in ("kernels.py", "kernels_soa.py", "model.py")]
-_DEPS += [_HERE / "batch.py", _HERE / "config.py"]
+_DEPS += [_HERE / "batch.py", _HERE / "actions.py"]
 drop_stale(_HERE, "batch_soa.*.nb[ic]", _DEPS)
 drop_stale(_HERE.parent / "physics", "kernels_soa.*.nb[ic]", _DEPS)
 

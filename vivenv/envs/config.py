@@ -1,28 +1,55 @@
-"""Configuration, observation layout and reset draws shared by the environments.
+"""The environments' settings: ``EnvConfig``, its validation and the integration step limits.
 
 ``BeamTMDEnv`` (one system) and ``BeamTMDVecEnv`` (many copies) use this one
-implementation: the keyword arguments are validated into an ``EnvConfig``,
-the observation layout and scales come from ``observation_layout``, the
-random initial state from ``draw_reset``, and the per-step control mapping,
-reward and observation are computed by the compiled step of
-``vivenv.envs.batch``. The model never imports gymnasium; this module does
-not either.
+implementation: the keyword arguments are validated into an ``EnvConfig``
+(``make_config``), whose integration step keeps within the absorber's
+stability limit (``absorber_step_limit``). The pieces that read a config
+live a floor below, in modules that do not import this one: the action maps
+(``actions``), the observation layout (``observation``), the reset draws
+(``reset``) and the variable spring (``stiffness``); their public names are
+re-exported here, so ``vivenv.envs.config.action_to_damping`` and the like
+keep working. The per-step control mapping, reward and observation are
+computed by the compiled step (``vivenv.envs.row_step``). The model never
+imports gymnasium; this module does not either.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .. import validation as V
-from ..physics.model import Assembled
 from ..physics.params import ABSORBERS, SystemParams
 from ..physics.presets import preset
 from . import stiffness as S
+from .actions import (  # noqa: F401  (re-exported: the maps' historical home)
+    DAMPING_MAPS,
+    action_of_damping,
+    action_to_command,
+    action_to_damping,
+    action_to_force,
+    command_of_action,
+    command_to_action,
+    damping_of_action,
+    damping_to_action,
+    force_to_action,
+    initial_action,
+)
+from .observation import (  # noqa: F401  (re-exported)
+    SENSOR_NAMES,
+    WAKE_SCALE,
+    observation_bounds,
+    observation_layout,
+)
+from .reset import (  # noqa: F401  (re-exported)
+    RESET_OPTIONS,
+    WAKE_AMPLITUDE_RANGE,
+    draw_reset,
+    passive_controls,
+)
 
 CONTROL_MODES = ("semi-active", "active", "semi-active-kc")
 #: The absorber's damper (``device``): the ideal variable dashpot, or the
@@ -34,8 +61,6 @@ DEVICES = ("viscous", "mr")
 #: kept below the RK4 limit of a dashpot this many times ``c1``
 #: (``absorber_step_limit``; 0.00625 by default, four steps per interval).
 MR_COUPLING_FACTOR = 2.0
-#: Maps of the semi-active action to the damping (``damping_of_action``).
-DAMPING_MAPS = ("linear", "log")
 #: What ``vivenv/BeamTMD-v1`` changes against v0: a semi-active range that
 #: covers the best constant damping at every flow speed of the robustness
 #: suite on the Den Hartog spring (u = 0.35-2.2: from c ~ 0.03 at u = 0.8 to
@@ -80,24 +105,8 @@ DEFAULT_MAX_EPISODE_STEPS = 1000
 #: Default failure penalty per step not played: twice the per-step cost of
 #: the locked-in bare beam (about 1 with the default ``ETA_REF``).
 FAILURE_COST_PER_STEP = 2.0
-#: Range of the random initial wake amplitude (the beam starts at rest).
-WAKE_AMPLITUDE_RANGE = (0.05, 0.15)
-#: Scale of the wake variables in the "full" observation: the free van der
-#: Pol limit cycle has amplitude 2.
-WAKE_SCALE = 2.0
-SENSOR_NAMES = ("eta", "eta_dot", "eta_ddot", "stroke", "stroke_rate", "action")
-RESET_OPTIONS = ("flow_speed", "flow_speed_range", "flow_speed_values", "state")
 # A control interval is a whole number of steps dt if the ratio is within this.
 _WHOLE_TOL = 1e-9
-
-
-
-
-
-
-
-
-
 
 
 @dataclass(frozen=True)
@@ -307,54 +316,6 @@ def _mr_step_limit(p: SystemParams, control: str, dt: float | None) -> tuple[flo
     return absorber_step_limit(p, MR_COUPLING_FACTOR * c1_top), (None if dt == ENV_DT else dt)
 
 
-def observation_layout(cfg: EnvConfig, asm: Assembled) -> tuple[tuple[str, ...], np.ndarray]:
-    """Names and scales of the observation entries (``obs * scale`` = physical).
-
-    Returns
-    -------
-    names : tuple of str
-    scale : ndarray, shape (n_obs,), float64
-    """
-    e, w1 = cfg.eta_ref, cfg.params.omega_1
-    names = list(SENSOR_NAMES)
-    scale = [e, e * w1, e * w1 * w1, e, e * w1, 1.0]
-    if cfg.observation == "full":
-        N, Nw = asm.n_modes, asm.n_wake
-        names += [f"y_{n + 1}" for n in range(N)] + [f"y_dot_{n + 1}" for n in range(N)]
-        names += ["zeta", "zeta_dot"]
-        names += [f"q_{j + 1}" for j in range(Nw)] + [f"q_dot_{j + 1}" for j in range(Nw)]
-        scale += [e] * N + [e * w1] * N + [e, e * w1]
-        scale += [WAKE_SCALE] * Nw + [WAKE_SCALE * w1] * Nw
-    if cfg.include_flow_speed:
-        names.append("u")
-        scale.append(1.0)
-    if cfg.control == "semi-active-kc":
-        names.append("k_action")  # the applied spring as an action (it is state under k_rate)
-        scale.append(1.0)
-    if cfg.device == "mr":
-        from ..physics.mr_scaling import default_scaling
-
-        names.append("damper_force")  # measured MR force (a load cell), last
-        scale.append(default_scaling().force_capacity)
-    return tuple(names), np.array(scale, dtype=np.float64)
-
-
-def observation_bounds(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Box bounds: ``action``, ``k_action`` in [-1, 1], ``u`` in [0, inf), the rest unbounded."""
-    low = np.full(len(names), -np.inf, dtype=np.float32)
-    high = np.full(len(names), np.inf, dtype=np.float32)
-    i = names.index("action")
-    low[i], high[i] = -1.0, 1.0
-    if "k_action" in names:
-        i = names.index("k_action")
-        low[i], high[i] = -1.0, 1.0
-    if "u" in names:
-        low[names.index("u")] = 0.0
-    return low, high
-
-
-
-
 def remaining_steps_penalty(steps: int, max_episode_steps: int) -> float:
     """The default failure penalty after ``steps`` steps of an episode.
 
@@ -364,146 +325,6 @@ def remaining_steps_penalty(steps: int, max_episode_steps: int) -> float:
     continuing at up to twice that cost per step.
     """
     return FAILURE_COST_PER_STEP * max(int(max_episode_steps) - int(steps), 0)
-
-
-def damping_of_action(a, c_min, c_max, log_map):
-    """The semi-active map of an action ``a`` already in [-1, 1] (scalar or array).
-
-    ``t = (a + 1) / 2``; linear: ``c = c_min + t (c_max - c_min)``; log:
-    ``c = c_min (c_max / c_min)**t`` (equal ratios per action step, as an MR
-    damper's range is quoted). The one implementation: the compiled step
-    compiles this function, the Python maps and ``agents`` call it.
-    """
-    t = (a + 1.0) * 0.5
-    if log_map:
-        return c_min * np.exp(t * np.log(c_max / c_min))
-    return c_min + t * (c_max - c_min)
-
-
-def action_of_damping(c, c_min, c_max, log_map):
-    """Inverse of ``damping_of_action`` (not clipped; scalar or array)."""
-    if log_map:
-        return 2.0 * np.log(c / c_min) / np.log(c_max / c_min) - 1.0
-    return 2.0 * (c - c_min) / (c_max - c_min) - 1.0
-
-
-def action_to_damping(cfg: EnvConfig, a):
-    """Semi-active damping of action ``a`` (clipped to [-1, 1]; scalar or array)."""
-    a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
-    c = damping_of_action(a, cfg.c_min, cfg.c_max, cfg.damping_map == "log")
-    return float(c) if c.ndim == 0 else c
-
-
-def damping_to_action(cfg: EnvConfig, c):
-    """Action giving damping ``c`` (clipped to [-1, 1]; scalar or array)."""
-    c = np.asarray(c, dtype=np.float64)
-    if cfg.damping_map == "log":
-        c = np.maximum(c, cfg.c_min)  # the log of c <= 0 is the bottom of the range
-    a = np.clip(action_of_damping(c, cfg.c_min, cfg.c_max, cfg.damping_map == "log"), -1.0, 1.0)
-    return float(a) if a.ndim == 0 else a
-
-
-def action_to_force(cfg: EnvConfig, a: float) -> float:
-    """Active map ``F = a F_max``, ``a`` clipped to [-1, 1]."""
-    return min(max(float(a), -1.0), 1.0) * cfg.F_max
-
-
-def force_to_action(cfg: EnvConfig, F: float) -> float:
-    """Inverse of ``action_to_force``, clipped to [-1, 1]."""
-    return min(max(float(F) / cfg.F_max, -1.0), 1.0)
-
-
-def command_of_action(a, v_max):
-    """The MR command ``v = v_max (a + 1) / 2`` of an action ``a`` already in [-1, 1]."""
-    return v_max * (a + 1.0) * 0.5
-
-
-def action_to_command(cfg: EnvConfig, a):
-    """MR command [V] of action ``a`` (clipped to [-1, 1]; scalar or array; ``device="mr"``)."""
-    from ..physics.mr_scaling import default_scaling
-
-    a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
-    v = command_of_action(a, default_scaling().params.v_max)
-    return float(v) if v.ndim == 0 else v
-
-
-def command_to_action(cfg: EnvConfig, v):
-    """Action giving MR command ``v`` [V] (clipped to [-1, 1]; scalar or array)."""
-    from ..physics.mr_scaling import default_scaling
-
-    v_max = default_scaling().params.v_max
-    a = np.clip(2.0 * np.asarray(v, dtype=np.float64) / v_max - 1.0, -1.0, 1.0)
-    return float(a) if a.ndim == 0 else a
-
-
-def initial_action(cfg: EnvConfig) -> float:
-    """The action equivalent of the passive absorber used before the first step."""
-    if cfg.device == "mr":
-        return -1.0  # command 0: the MR damper's passive-off state (warm-up command)
-    return damping_to_action(cfg, cfg.params.c) if cfg.control != "active" else 0.0
-
-
-def passive_controls(cfg: EnvConfig) -> tuple[float, float]:
-    """``(c, F)`` held during warm-up and seen by the reset measurement."""
-    return (cfg.params.c if cfg.tmd else 0.0), 0.0
-
-
-def _flow_from_options(rng: np.random.Generator, options: Mapping[str, Any], u: float) -> float:
-    if options.get("flow_speed") is not None:
-        return V.nonnegative("flow_speed", options["flow_speed"])
-    if options.get("flow_speed_range") is not None:
-        low, high = V.flow_range(options["flow_speed_range"])
-        return float(rng.uniform(low, high))
-    if options.get("flow_speed_values") is not None:
-        values = V.flow_values(options["flow_speed_values"])
-        return float(values[rng.integers(len(values))])
-    return u
-
-
-
-
-
-
-def draw_reset(
-    rng: np.random.Generator,
-    cfg: EnvConfig,
-    asm: Assembled,
-    u: float,
-    options: Mapping[str, Any] | None,
-) -> tuple[float, np.ndarray]:
-    """Flow speed and initial state of a new episode, drawn from ``rng``.
-
-    Draw order (fixed, so equal seeds give equal episodes): the flow speed
-    if ``options`` asks for a random one, then the wake amplitude
-    ``A ~ U(WAKE_AMPLITUDE_RANGE)`` and phase ``phi ~ U(0, 2 pi)``. The beam
-    and absorber start at rest; every wake variable starts at
-    ``q = A cos(phi)``, ``q' = -A Omega_0s u sin(phi)`` (a point on the free
-    wake's small-amplitude oscillation). ``options["state"]`` replaces the
-    random state by a given one (no state draws).
-
-    Returns
-    -------
-    u : float
-    x0 : ndarray, shape (n_state,)
-    """
-    options = {} if options is None else options
-    if not isinstance(options, Mapping):
-        raise TypeError(f"options must be a dict or None, got {options!r}")
-    unknown = set(options) - set(RESET_OPTIONS)
-    if unknown:
-        raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: {RESET_OPTIONS}")
-    u = _flow_from_options(rng, options, u)
-    if options.get("state") is not None:
-        x0 = np.array(options["state"], dtype=np.float64)
-        if x0.shape != (asm.n_state,) or not np.all(np.isfinite(x0)):
-            raise ValueError(f"options['state'] must be {asm.n_state} finite numbers, got {x0!r}")
-        return u, x0
-    amp = rng.uniform(*WAKE_AMPLITUDE_RANGE)
-    phase = rng.uniform(0.0, 2.0 * math.pi)
-    x0 = np.zeros(asm.n_state)
-    x0[asm.sl_q] = amp * math.cos(phase)
-    x0[asm.sl_qd] = -amp * cfg.params.Omega_0s * u * math.sin(phase)
-    return u, x0
 
 
 def config_for_plant(

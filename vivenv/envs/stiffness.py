@@ -1,7 +1,7 @@
 """The variable-stiffness absorber (``control="semi-active-kc"``): ranges, map, step limit.
 
 A two-dimensional action ``(a_c, a_k)`` in [-1, 1]^2 sets the absorber's
-damping ``c`` (``config.damping_of_action`` on ``[c_min, c_max]``) and its
+damping ``c`` (``actions.damping_of_action`` on ``[c_min, c_max]``) and its
 spring ``k`` on ``[k_min, k_max]``, each held over a control interval. The
 spring map is ``damping_of_action``'s formula on the stiffness range
 (``stiffness_map="log"`` by default: equal ratios per action step, i.e.
@@ -35,8 +35,9 @@ import numpy as np
 
 from .. import validation as V
 from ..physics.params import SystemParams
+from .actions import action_of_damping, damping_of_action
 
-#: Maps of the stiffness action (as ``config.DAMPING_MAPS``).
+#: Maps of the stiffness action (as ``actions.DAMPING_MAPS``).
 STIFFNESS_MAPS = ("linear", "log")
 K_MIN = 5.0
 K_MAX = 150.0
@@ -114,16 +115,12 @@ def spring_step_limit(params: SystemParams, k_max: float, c_min: float, c_max: f
 
 
 def stiffness_of_action(a, k_min, k_max, log_map):
-    """Spring of a stiffness action ``a`` in [-1, 1] (``config.damping_of_action``'s map)."""
-    from .config import damping_of_action
-
+    """Spring of a stiffness action ``a`` in [-1, 1] (``actions.damping_of_action``'s map)."""
     return damping_of_action(a, k_min, k_max, log_map)
 
 
 def action_of_stiffness(k, k_min, k_max, log_map):
     """Inverse of ``stiffness_of_action`` (not clipped)."""
-    from .config import action_of_damping
-
     return action_of_damping(k, k_min, k_max, log_map)
 
 
