@@ -5,7 +5,7 @@
 (``step_rows_mr``) that calls ``physics.kernels_mr.advance_mr`` instead of
 ``physics.kernels.advance``; everything else (reset draws, observation,
 reward, status, penalties) is the viscous step's own code
-(``batch.measure_row`` ...). Differences, all documented in
+(``row_step.measure_row`` ...). Differences, all documented in
 ``BeamTMDEnv``:
 
 - the action sets the command ``v = v_max (a + 1) / 2`` (``config.command_of_action``);
@@ -37,12 +37,13 @@ from ..physics import kernels_mr as KM
 from ..physics.mr_scaling import default_scaling
 from . import batch as BT
 from . import config as C
+from . import row_step as RS
 
 _HERE = Path(__file__).resolve().parent
 _PHYS = _HERE.parent / "physics"
 drop_stale(_HERE, "batch_mr.*.nb[ic]",
            [_PHYS / "kernels.py", _PHYS / "kernels_mr.py", _PHYS / "mr_damper.py",
-            _PHYS / "model.py", _HERE / "batch.py", _HERE / "actions.py"])  # fmt: skip
+            _PHYS / "model.py", _HERE / "row_step.py", _HERE / "actions.py"])  # fmt: skip
 drop_stale(_PHYS, "kernels_mr.*.nb[ic]",
            [_PHYS / "kernels.py", _PHYS / "mr_damper.py", _PHYS / "model.py"])  # fmt: skip
 
@@ -55,21 +56,21 @@ _command_of_action = njit(cache=True)(C.command_of_action)
 
 @njit(cache=True)
 def _measure(b, m, k, buf, a, fd, u):
-    """``batch.measure_row`` with the damper force ``fd`` (on the mass ``-fd``), then the
+    """``row_step.measure_row`` with the damper force ``fd`` (on the mass ``-fd``), then the
     ``damper_force`` observation (the last entry); False if an entry left float32."""
-    ok = BT.measure_row(b, m, k, buf, a, 0.0, -fd, u)
-    buf.aux[b, BT.AX_FORCE] = 0.0  # no actuator: the damper force is reported apart
+    ok = RS.measure_row(b, m, k, buf, a, 0.0, -fd, u)
+    buf.aux[b, RS.AX_FORCE] = 0.0  # no actuator: the damper force is reported apart
     j = buf.obs.shape[1] - 1
-    ok &= BT._put(buf.obs[b], j, fd * buf.inv_scale[j])
+    ok &= RS._put(buf.obs[b], j, fd * buf.inv_scale[j])
     return ok
 
 
 @njit(cache=True)
 def _step_row(b, m, k, buf, MR, MR0, XS, OUT, MAUX, p):
-    """``batch.step_row`` with the MR damper (module docstring)."""
+    """``row_step.step_row`` with the MR damper (module docstring)."""
     a = buf.act[b]
     if not math.isfinite(a):
-        buf.status[b] = BT.STATUS_BAD_ACTION
+        buf.status[b] = RS.STATUS_BAD_ACTION
         return
     a = min(max(a, -1.0), 1.0)
     v = _command_of_action(a, p[KM.P_V_MAX])
@@ -91,7 +92,7 @@ def _step_row(b, m, k, buf, MR, MR0, XS, OUT, MAUX, p):
     cost = 0.0
     if s == 0:
         cost = st[K.ST_MEAN_ETA2] / e2
-        if not cost <= BT.MAX_COST:
+        if not cost <= RS.MAX_COST:
             s = k.n_sub
     if s != 0:
         for i in range(x.shape[0]):
@@ -100,13 +101,13 @@ def _step_row(b, m, k, buf, MR, MR0, XS, OUT, MAUX, p):
             mr[i] = mr0[i]
         fd = KM.damper_force(x, mr, v, m, p)
         _measure(b, m, k, buf, a, fd, u)
-        cost = min(buf.aux[b, BT.AX_ETA] ** 2 / e2, BT.MAX_COST)
+        cost = min(buf.aux[b, RS.AX_ETA] ** 2 / e2, RS.MAX_COST)
     r = buf.aux[b]
-    r[BT.AX_POWER] = st[K.ST_MEAN_POWER] if s == 0 else 0.0
-    r[BT.AX_MAX_STROKE] = st[K.ST_MAX_STROKE] if s == 0 else 0.0
-    r[BT.AX_ACT_POWER] = 0.0
+    r[RS.AX_POWER] = st[K.ST_MEAN_POWER] if s == 0 else 0.0
+    r[RS.AX_MAX_STROKE] = st[K.ST_MAX_STROKE] if s == 0 else 0.0
+    r[RS.AX_ACT_POWER] = 0.0
     if s == 0 and st[K.ST_MAX_STROKE] > k.stroke_limit:
-        s = BT.STATUS_STROKE
+        s = RS.STATUS_STROKE
     if s != 0:
         cost += k.penalty
     buf.status[b] = s
@@ -121,14 +122,14 @@ def _step_row(b, m, k, buf, MR, MR0, XS, OUT, MAUX, p):
 @njit(cache=True)
 def step_rows_mr(X, X0, act, U, steps, WS, stats, status, obs, rew, aux, inv_scale, no_record,
                  modal, P, L, D1, wq, sc, kc, MR, MR0, XS, OUT, MAUX, p):  # fmt: skip
-    """Every row in order; returns ``batch._step_all``'s flags (1 bad action, 2 a status)."""
-    buf = BT.Buffers(X, X0, act, U, steps, WS, stats, status, obs, rew, aux, inv_scale,
+    """Every row in order; returns ``row_step._step_all``'s flags (1 bad action, 2 a status)."""
+    buf = RS.Buffers(X, X0, act, U, steps, WS, stats, status, obs, rew, aux, inv_scale,
                      no_record)  # fmt: skip
-    m = BT._kernel_model(modal, P, L, D1, wq, sc)
+    m = RS._kernel_model(modal, P, L, D1, wq, sc)
     flags = 0
     for b in range(X.shape[0]):
         _step_row(b, m, kc[0], buf, MR, MR0, XS, OUT, MAUX, p)
-        flags |= BT._count(b, buf)
+        flags |= RS._count(b, buf)
     return flags
 
 
@@ -137,16 +138,16 @@ def measure_reset_mr(b, a, X, X0, act, U, steps, WS, stats, status, obs, rew, au
                      inv_scale, no_record, modal, P, L, D1, wq, sc, kc, MR, MR0, XS, OUT,
                      MAUX, p):  # fmt: skip
     """The reset observation of row ``b`` at action ``a`` (power terms zero)."""
-    buf = BT.Buffers(X, X0, act, U, steps, WS, stats, status, obs, rew, aux, inv_scale,
+    buf = RS.Buffers(X, X0, act, U, steps, WS, stats, status, obs, rew, aux, inv_scale,
                      no_record)  # fmt: skip
-    m = BT._kernel_model(modal, P, L, D1, wq, sc)
+    m = RS._kernel_model(modal, P, L, D1, wq, sc)
     v = _command_of_action(a, p[KM.P_V_MAX])
     fd = KM.damper_force(X[b], MR[b], v, m, p)
     _measure(b, m, kc[0], buf, a, fd, U[b])
     r = aux[b]
-    r[BT.AX_POWER] = 0.0
-    r[BT.AX_ACT_POWER] = 0.0
-    r[BT.AX_MAX_STROKE] = 0.0
+    r[RS.AX_POWER] = 0.0
+    r[RS.AX_ACT_POWER] = 0.0
+    r[RS.AX_MAX_STROKE] = 0.0
     q = MAUX[b]
     q[MX_COMMAND] = v
     q[MX_FORCE] = fd
@@ -157,7 +158,7 @@ def measure_reset_mr(b, a, X, X0, act, U, steps, WS, stats, status, obs, rew, au
 @njit(cache=True)
 def warm_up_mr(x, mr, n, h, modal, P, L, D1, wq, sc, u, v, p, ws, xs, stats, out):
     """``kernels_mr.advance_mr`` of one row for the warm-up; its status."""
-    m = BT._kernel_model(modal, P, L, D1, wq, sc)
+    m = RS._kernel_model(modal, P, L, D1, wq, sc)
     return KM.advance_mr(x, mr, n, h, m, u, v, p, ws, xs, stats, out)
 
 

@@ -422,7 +422,7 @@ def full_rhs_soa(T, m, nw):
 
 @njit(cache=True)
 def sensors_soa(T, m, nw):
-    """The sensor sums of ``batch.measure_row`` for each copy, from ``T[TS_X]`` and ``T[TS_DX]``.
+    """The sensor sums of ``row_step.measure_row`` for each copy, from ``T[TS_X]`` and ``T[TS_DX]``.
 
     Rows ``V_ETA_MID, V_ETA_DOT, V_ETA_DDOT`` (midspan) and ``V_ETA_T, V_ETA_DOT_T``
     (at the absorber), each summed over the modes in order as the row code.
