@@ -1,20 +1,10 @@
-"""Wrappers for ``BeamTMDEnv``: flow-speed randomisation, schedules and turbulence, sensor
-noise, actuator lag, randomised plant parameters.
+"""Flow wrappers: the flow speed drawn per episode, swept within one, or made turbulent.
 
-They reach the base environment only through Gymnasium 1.x means
-(``env.unwrapped``, ``get_wrapper_attr``), validate their arguments in
-``__init__`` (ValueError quoting the value) and draw random numbers from
-seeded generators, so ``reset(seed=...)`` makes a wrapped episode
-reproducible. They compose with gymnasium's own wrappers
-(``FrameStackObservation``, ``NormalizeObservation`` ...) and, like them,
-record their constructor arguments (``gymnasium.utils.RecordConstructorArgs``),
-so ``env.spec`` describes the wrapped env and ``gym.make(env.spec)`` rebuilds it.
-
-Flow wrappers stack: a ``FlowSchedule`` (at most one) sets the level of each
-step and every ``FlowTurbulence`` multiplies it, in whichever order they are
-applied; the outermost of them sets the speed before each step.
-``agents.conditions.BatchConditions`` applies the same arithmetic to a
-``BeamTMDVecEnv`` (bit for bit).
+``RandomFlowSpeed`` draws ``u`` at each reset; ``FlowSchedule`` and
+``FlowTurbulence`` set it step by step and stack (a schedule, at most one,
+sets the level; every turbulence multiplies it; the outermost of them sets
+the speed before each step). ``agents.conditions.BatchConditions`` applies
+the same arithmetic to a ``BeamTMDVecEnv`` (bit for bit).
 """
 
 from __future__ import annotations
@@ -27,45 +17,20 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from . import validation as V
+from .. import validation as V
+from ._common import find_wrapper, require_env
 
 SCHEDULE_MODES = ("ramp", "steps")
 #: Reset options that set the flow speed of an episode.
 RESET_FLOW_OPTIONS = ("flow_speed", "flow_speed_range", "flow_speed_values")
-#: Entries of the observation that SensorNoise leaves exact by default.
-NOISELESS = ("action", "u")
-# Tag of the SensorNoise generator's seed sequence, keeping its stream
+# Tag of the FlowTurbulence generator's seed sequence, keeping its stream
 # independent of the environment's own (seeded with the same integer).
-_NOISE_STREAM = 0x5E5
 _TURBULENCE_STREAM = 0x7B5
-_PARAMS_STREAM = 0x9A5
-#: Largest sensor-noise standard deviation: the observation is in units of the
-#: reference amplitude, so 1000 is noise a thousand times the locked-in motion.
-MAX_NOISE_STD = 1.0e3
-
-
-def noise_rng(seed: int) -> np.random.Generator:
-    """The ``SensorNoise`` generator of an episode reset with ``seed`` (independent stream)."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_NOISE_STREAM,)))
 
 
 def turbulence_rng(seed: int) -> np.random.Generator:
     """The ``FlowTurbulence`` generator of an episode reset with ``seed`` (independent stream)."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_TURBULENCE_STREAM,)))
-
-
-def _check_env(env: Any) -> None:
-    if not isinstance(env, gym.Env):
-        raise TypeError(f"env must be a gymnasium.Env, got {env!r}")
-
-
-def _find_wrapper(env: gym.Env, cls: type | tuple[type, ...]) -> gym.Env | None:
-    """The outermost wrapper of type ``cls`` in the chain of ``env``, or None."""
-    while isinstance(env, gym.Wrapper):
-        if isinstance(env, cls):
-            return env
-        env = env.env
-    return None
 
 
 class RandomFlowSpeed(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -95,8 +60,8 @@ class RandomFlowSpeed(gym.Wrapper, gym.utils.RecordConstructorArgs):
         values: Sequence[float] | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, low=low, high=high, values=values)
-        _check_env(env)
-        if _find_wrapper(env, FlowSchedule) is not None:
+        require_env(env)
+        if find_wrapper(env, FlowSchedule) is not None:
             raise ValueError(
                 f"RandomFlowSpeed cannot wrap a FlowSchedule (the schedule sets u), got env={env}"
             )
@@ -244,12 +209,12 @@ class FlowSchedule(_FlowWrapper, gym.utils.RecordConstructorArgs):
             self, start=start, stop=stop, duration=duration, steps=steps, mode=mode,
             levels=levels, back=back,
         )  # fmt: skip
-        _check_env(env)
-        if _find_wrapper(env, RandomFlowSpeed) is not None:
+        require_env(env)
+        if find_wrapper(env, RandomFlowSpeed) is not None:
             raise ValueError(
                 f"FlowSchedule cannot wrap a RandomFlowSpeed (the schedule sets u), got env={env}"
             )
-        if _find_wrapper(env, FlowSchedule) is not None:
+        if find_wrapper(env, FlowSchedule) is not None:
             raise ValueError(f"FlowSchedule cannot wrap another FlowSchedule, got env={env}")
         self.start = V.nonnegative("start", start)
         self.stop = V.nonnegative("stop", stop)
@@ -354,7 +319,7 @@ class FlowTurbulence(_FlowWrapper, gym.utils.RecordConstructorArgs):
 
     def __init__(self, env: gym.Env, intensity: float, time_scale: float = 2.0) -> None:
         gym.utils.RecordConstructorArgs.__init__(self, intensity=intensity, time_scale=time_scale)
-        _check_env(env)
+        require_env(env)
         self.intensity = V.nonnegative("intensity", intensity, 1.0)
         self.time_scale = V.positive("time_scale", time_scale)
         super().__init__(env)
@@ -370,7 +335,7 @@ class FlowTurbulence(_FlowWrapper, gym.utils.RecordConstructorArgs):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         opts = dict(options or {})
-        owned = _find_wrapper(self.env, (FlowSchedule, RandomFlowSpeed)) is not None
+        owned = find_wrapper(self.env, (FlowSchedule, RandomFlowSpeed)) is not None
         given = any(opts.get(k) is not None for k in RESET_FLOW_OPTIONS)
         if not owned and not given:
             opts["flow_speed"] = self._u_episode
@@ -385,218 +350,3 @@ class FlowTurbulence(_FlowWrapper, gym.utils.RecordConstructorArgs):
         u = max(u * (1.0 + self.intensity * self._x), 0.0)
         self._x = self.a * self._x + self.b * float(self._rng.standard_normal())
         return u
-
-
-class SensorNoise(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
-    """Add Gaussian noise to the measured observation entries.
-
-    ``obs + std * N(0, 1)`` on every entry except those named in
-    ``NOISELESS`` (``action`` and ``u``, which the controller knows). The
-    observation is dimensionless (``eta`` in units of ``eta_ref``, ...), so
-    ``std=0.05`` is 5 % of the reference amplitude. The noise generator is
-    seeded at ``reset(seed=s)`` from ``s`` (an independent stream: the
-    physics is the same with and without noise) and is otherwise fresh.
-
-    Parameters
-    ----------
-    env : gymnasium.Env
-    std : float or array_like
-        Standard deviation, one value or one per observation entry (>= 0).
-    """
-
-    def __init__(self, env: gym.Env, std: float | Sequence[float]) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, std=std)
-        _check_env(env)
-        super().__init__(env)
-        shape = self.observation_space.shape
-        try:
-            arr = np.broadcast_to(np.asarray(std, dtype=np.float64), shape).copy()
-        except (TypeError, ValueError):
-            raise ValueError(f"std must be a number or {shape} numbers, got {std!r}") from None
-        if not np.all(np.isfinite(arr)) or np.any(arr < 0) or np.any(arr > MAX_NOISE_STD):
-            raise ValueError(f"std must be finite and in [0, {MAX_NOISE_STD:g}], got {std!r}")
-        names = self.env.get_wrapper_attr("obs_names")
-        if shape != (len(names),):
-            raise ValueError(
-                f"SensorNoise needs the flat BeamTMDEnv observation ({len(names)},), got shape "
-                f"{shape} (apply it before frame stacking)"
-            )
-        arr[[i for i, n in enumerate(names) if n in NOISELESS]] = 0.0
-        self.std = arr.astype(np.float32)
-        self._rng = np.random.default_rng()
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        if seed is not None:
-            self._rng = noise_rng(seed)
-        return super().reset(seed=seed, options=options)
-
-    def observation(self, observation: np.ndarray) -> np.ndarray:
-        noise = self._rng.standard_normal(observation.shape, dtype=np.float32)
-        return observation + self.std * noise
-
-
-class ActuatorLag(gym.ActionWrapper, gym.utils.RecordConstructorArgs):
-    """First-order lag between the commanded and the applied action.
-
-    A real variable damper (or actuator) responds in finite time. With the
-    command held over each control interval, the applied action follows
-    ``tau a' = a_cmd - a`` sampled at the interval ends:
-    ``a_k = a_{k-1} + (1 - exp(-control_dt / tau)) (a_cmd,k - a_{k-1})``,
-    and is held during interval k. ``tau = 0`` is no lag. At reset the lag
-    starts from the base env's initial applied action (its ``last_action``);
-    the ``action`` observation shows the applied (lagged) action.
-
-    Parameters
-    ----------
-    env : gymnasium.Env
-    tau : float
-        Time constant (dimensionless time, >= 0).
-    """
-
-    def __init__(self, env: gym.Env, tau: float) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, tau=tau)
-        _check_env(env)
-        self.tau = V.nonnegative("tau", tau)
-        super().__init__(env)
-        dt = self.env.get_wrapper_attr("control_dt")
-        self.alpha = 1.0 if self.tau == 0.0 else -math.expm1(-dt / self.tau)
-        self._applied = 0.0
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        result = self.env.reset(seed=seed, options=options)
-        self._applied = float(self.env.get_wrapper_attr("last_action"))
-        return result
-
-    def action(self, action: Any) -> np.ndarray:
-        # Validate as the base env does, before the lag state changes.
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"action must be an array of shape (1,), got {action!r}") from None
-        if a.size != 1:
-            raise ValueError(f"action must be an array of shape (1,), got {action!r}")
-        cmd = float(a.reshape(-1)[0])
-        if not math.isfinite(cmd):
-            raise ValueError(f"action must be finite, got {action!r}")
-        cmd = min(max(cmd, -1.0), 1.0)
-        self._applied += self.alpha * (cmd - self._applied)
-        return np.array([self._applied], dtype=np.float32)
-
-
-def params_rng(seed: int) -> np.random.Generator:
-    """The ``RandomParams`` generator of an episode reset with ``seed`` (independent stream)."""
-    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(_PARAMS_STREAM,)))
-
-
-class ParamRanges:
-    """Plants drawn uniformly from ranges of ``SystemParams`` fields (domain randomisation).
-
-    ``ranges = {"k": (0.7, 1.3), "beta": (0.2, 0.45)}``: with ``relative=True``
-    the range multiplies the ``design`` value, else it gives the value itself.
-    Fields are drawn in sorted name order. Both ends of every range are checked
-    to give a valid plant at construction (ValueError naming the range).
-    Shared by ``RandomParams`` (one env) and ``BeamTMDVecEnv(randomize_params=...)``
-    (per copy), so both draw the same plants from the same generator.
-    """
-
-    def __init__(self, design: Any, ranges: dict[str, Sequence[float]], relative: bool = True):
-        from .physics.params import SystemParams
-
-        fields = {f for f, v in SystemParams().to_dict().items() if isinstance(v, float)}
-        if not isinstance(ranges, dict) or not ranges:
-            raise ValueError(f"ranges must be a non-empty dict name -> (low, high), got {ranges!r}")
-        self.ranges: dict[str, tuple[float, float]] = {}
-        for name in sorted(ranges):
-            if name not in fields:
-                raise ValueError(f"ranges: {name!r} is not a float field of SystemParams "
-                                 f"({', '.join(sorted(fields))})")  # fmt: skip
-            try:
-                lo, hi = (float(v) for v in ranges[name])
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"ranges[{name!r}] must be (low, high), got {ranges[name]!r}"
-                ) from None
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi) or (relative and lo <= 0):
-                raise ValueError(f"ranges[{name!r}] must be finite with low <= high"
-                                 f"{' and low > 0' if relative else ''}, got {ranges[name]!r}")
-            self.ranges[name] = (lo, hi)
-        self.relative = bool(relative)
-        self.design = design
-        # Both ends of every range must give a valid plant: fail now, not mid-training.
-        for end in (0, 1):
-            self.plant({n: r[end] for n, r in self.ranges.items()})
-
-    def plant(self, draw: dict[str, float]) -> Any:
-        """The design with the drawn factors (or values) applied."""
-        changes = {n: v * getattr(self.design, n) if self.relative else v for n, v in draw.items()}
-        try:
-            return self.design.replace(**changes)
-        except ValueError as err:
-            raise ValueError(f"RandomParams: invalid plant {changes}: {err}") from None
-
-    def draw(self, rng: np.random.Generator) -> Any:
-        """A plant drawn from ``rng`` (one uniform per field, sorted by name)."""
-        return self.plant({n: float(rng.uniform(lo, hi)) for n, (lo, hi) in self.ranges.items()})
-
-    def values(self, plant: Any) -> dict[str, float]:
-        """The randomised fields of ``plant`` (``info["params"]``)."""
-        return {n: getattr(plant, n) for n in self.ranges}
-
-
-class RandomParams(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Domain randomisation: plant parameters drawn afresh at every reset.
-
-    Each named ``SystemParams`` field is drawn uniformly from its range,
-    ``ranges = {"k": (0.7, 1.3), "beta": (0.2, 0.45)}``: with
-    ``relative=True`` (default) the range multiplies the env's own value
-    (its ``params`` at construction), else it gives the value itself
-    (``ParamRanges``). The draws come from a generator of the wrapper seeded
-    at ``reset(seed=s)`` from ``s`` on a stream of its own (``params_rng``),
-    so the env's own draws (flow speed, wake state) are those of an unwrapped
-    env with the same seed, and ``reset(seed=s)`` reproduces the episode. If
-    the drawn plant needs a smaller integration step than the env's ``dt``
-    (``absorber_step_limit``), the env picks one (``dt=None``) for that
-    episode. ``info["params"]`` holds the draw. The plant changes through
-    ``BeamTMDEnv.set_params``.
-
-    ``BeamTMDVecEnv(n, randomize_params={"ranges": ..., "relative": ...})``
-    does the same per copy: its copy ``i`` seeded ``seed + i`` equals this
-    wrapper around an env reset with ``seed + i``, bit for bit.
-
-    Parameters
-    ----------
-    env : gymnasium.Env
-        A (wrapped) ``BeamTMDEnv``.
-    ranges : dict of str to (low, high)
-        ``0 < low <= high`` (relative) or valid values of the field.
-    relative : bool
-    """
-
-    def __init__(
-        self, env: gym.Env, ranges: dict[str, Sequence[float]], relative: bool = True
-    ) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, ranges=ranges, relative=relative)
-        _check_env(env)
-        sampler = ParamRanges(env.unwrapped.params, ranges, relative)
-        super().__init__(env)
-        self.sampler = sampler
-        self.ranges, self.relative, self.design = sampler.ranges, sampler.relative, sampler.design
-        self._rng = np.random.default_rng()
-
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        if seed is not None:
-            self._rng = params_rng(seed)
-        plant = self.sampler.draw(self._rng)
-        # a drawn absorber may need a smaller step than the env's: let it pick one
-        self.env.unwrapped.set_params(plant, auto_dt=True)
-        obs, info = self.env.reset(seed=seed, options=options)
-        info["params"] = self.sampler.values(plant)
-        return obs, info
-
-
