@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 
 from . import validation as V
 from .envs import config as _core
+from .envs import privileged as _privileged
 from .envs.batch import BatchState
 from .envs.batch_mr import make_batch
 from .envs.batch_percopy import PerCopyBatch
@@ -77,6 +78,10 @@ class BeamTMDVecEnv(ActionMaps, VecEnv):
     **env_kwargs
         The keyword arguments of ``BeamTMDEnv`` (``control``, ``absorber``,
         ``observation`` ...); ``render_mode`` may be None or ``"rgb_array"``.
+        ``privileged=True`` (training only, ``vivenv.envs.privileged``): the
+        observation is a dict ``{"obs": (B, n_obs), "privileged": (B, n)}``
+        of the default observations and each copy's true state, as the
+        single env's (``terminal_observation`` too).
 
     Notes
     -----
@@ -107,6 +112,7 @@ class BeamTMDVecEnv(ActionMaps, VecEnv):
         **env_kwargs: Any,
     ) -> None:
         B = V.integer("n_envs", n_envs, 1)
+        self.privileged = _privileged.check(env_kwargs.pop("privileged", False))
         render_mode = env_kwargs.pop("render_mode", None)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -131,10 +137,13 @@ class BeamTMDVecEnv(ActionMaps, VecEnv):
         self._rngs: list[np.random.Generator | None] = [None] * B
         self._reset_done = False
         self._renderer: BeamRenderer | None = None
+        obs_space: spaces.Space = spaces.Box(low, high, dtype=np.float32)
+        if self.privileged:  # training only: each copy's true state beside its observation
+            self.privileged_names = _privileged.names(self._batch)
+            obs_space = _privileged.space(obs_space, self.privileged_names)
+            self._true = np.zeros((B, len(self.privileged_names)), dtype=np.float32)
         super().__init__(
-            B,
-            spaces.Box(low, high, dtype=np.float32),
-            spaces.Box(-1.0, 1.0, (n_actions(self.config),), dtype=np.float32),
+            B, obs_space, spaces.Box(-1.0, 1.0, (n_actions(self.config),), dtype=np.float32)
         )
         if seed is not None:
             self.seed(seed)
@@ -223,7 +232,7 @@ class BeamTMDVecEnv(ActionMaps, VecEnv):
             self._reset_copy(i, self._seeds[i], self._options[i])
         self._reset_seeds()
         self._reset_options()
-        return self._batch.buf.obs.copy()
+        return self._observations(range(self.num_envs))
 
     def step_async(self, actions: np.ndarray) -> None:
         """Check ``actions`` (shape ``(B, 1)`` or ``(B,)``, finite) and hold them.
@@ -279,10 +288,30 @@ class BeamTMDVecEnv(ActionMaps, VecEnv):
         for info, trunc in zip(infos, (truncated & ~terminated).tolist(), strict=True):
             info["TimeLimit.truncated"] = trunc
         rewards = batch.buf.rew.astype(np.float32)
+        if self.privileged:
+            return self._step_wait_privileged(rewards, dones, infos)
         for i in np.flatnonzero(dones):
             infos[i]["terminal_observation"] = batch.buf.obs[i].copy()
             self._reset_copy(int(i))
         return batch.buf.obs.copy(), rewards, dones, infos
+
+    def _step_wait_privileged(self, rewards, dones, infos) -> VecEnvStepReturn:
+        """``step_wait``'s auto-reset with dict observations (``privileged=True``)."""
+        obs = self._observations(range(self.num_envs))
+        for i in np.flatnonzero(dones):
+            i = int(i)
+            infos[i]["terminal_observation"] = {k: v[i].copy() for k, v in obs.items()}
+            self._reset_copy(i)
+        return self._observations(np.flatnonzero(dones)), rewards, dones, infos
+
+    def _observations(self, fresh: Any) -> VecEnvObs:
+        """The observations of every copy; with ``privileged`` the copies ``fresh`` re-read."""
+        obs = self._batch.buf.obs.copy()
+        if not self.privileged:
+            return obs
+        for i in fresh:
+            self._true[i] = _privileged.vector(self._batch, int(i))
+        return {_privileged.OBS_KEY: obs, _privileged.PRIVILEGED_KEY: self._true.copy()}
 
     # ------------------------------------------------------------- VecEnv API
     def close(self) -> None:

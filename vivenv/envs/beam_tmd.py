@@ -11,6 +11,7 @@ from gymnasium import spaces
 from .. import validation as V
 from ..physics.params import SystemParams
 from . import config as _core
+from . import privileged as _privileged
 from . import stiffness as _stiffness
 from .batch import AX_ACTION
 from .batch_mr import make_batch
@@ -63,6 +64,7 @@ class ActionMaps:
     def stiffness_to_action(self, k: float) -> float:
         """Stiffness action giving spring ``k`` (clipped to [-1, 1])."""
         return _stiffness.stiffness_to_action(self.config, k)
+
     def action_to_command(self, a: float) -> float:
         """MR command ``v = v_max (a + 1) / 2`` [V] of action ``a`` (``device="mr"``)."""
         return _core.action_to_command(self.config, a)
@@ -147,6 +149,16 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     default, N = 10 modes and Nw = 32 wake points). (e)
     ``include_flow_speed=True`` only.
 
+    **Privileged information (training only).** ``privileged=True`` makes
+    the observation a ``Dict``: ``"obs"``, the Box above (the same array bit
+    for bit), and ``"privileged"``, the true model state (the state vector,
+    for ``device="mr"`` also the damper states ``(z, y, u_f)``, then ``u``;
+    unscaled float32; names in ``env.privileged_names``), exactly
+    ``get_state()``'s ``x`` (``mr``) and ``flow_speed``. A deployed
+    controller cannot measure it (the wake, the modal state): use it for
+    critics and teachers, never as a policy's input
+    (``vivenv.envs.privileged``). Nothing else changes.
+
     ## Rewards
 
     ``r = -mean_interval[(eta(1/2) / eta_ref)**2] - effort_weight (F / F_max)**2``,
@@ -216,7 +228,8 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     ``control_dt``), ``warmup`` (0.0, at most 1e4),
     ``failure_penalty`` (None, see Rewards), ``k_min`` (5), ``k_max`` (150),
     ``stiffness_map`` ("log"), ``k_rate`` (20 per time unit; None: no limit;
-    these four act with ``control="semi-active-kc"`` only), ``render_mode`` (None |
+    these four act with ``control="semi-active-kc"`` only), ``privileged`` (False;
+    see Observation Space), ``render_mode`` (None |
     "rgb_array": a 240 x 480 x 3 uint8 frame of the deflected beam, drawn
     ``exaggeration`` times its true displacement (factor printed in the
     frame, 3 by default), the absorber, ``u``, ``c`` or ``F`` and ``t`` |
@@ -294,7 +307,9 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         stiffness_map: str = "log",
         k_rate: float | None = K_RATE,
         device: str = "viscous",
+        privileged: bool = False,
     ) -> None:
+        self.privileged = _privileged.check(privileged)
         self._settings = dict(
             control=control, absorber=absorber, control_dt=control_dt, observation=observation,
             include_flow_speed=include_flow_speed, c_min=c_min, c_max=c_max,
@@ -321,6 +336,10 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         low, high = _core.observation_bounds(self.obs_names)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (n_actions(cfg),), dtype=np.float32)
+        if self.privileged:  # training only: the true state beside the observation
+            self.privileged_names = _privileged.names(self._batch)
+            self.observation_space = _privileged.space(self.observation_space,
+                                                       self.privileged_names)  # fmt: skip
         self._renderer: BeamRenderer | None = None
         self._viewer: HumanViewer | None = None
         self._started = False
@@ -397,15 +416,16 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     # ------------------------------------------------------------- gym API
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
+    ) -> tuple[np.ndarray | dict[str, np.ndarray], dict[str, Any]]:
         super().reset(seed=seed)
         info = self._batch.reset_row(0, self.np_random, options)
         self._started = True
         if self.render_mode == "human":
             self.render()
-        return self._batch.buf.obs[0].copy(), info
+        obs = self._batch.buf.obs[0].copy()
+        return (self._with_privileged(obs) if self.privileged else obs), info
 
-    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         batch = self._batch
         if not self._started:
             raise RuntimeError("reset() must be called before step()")
@@ -429,7 +449,15 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         info = batch.info(0)
         if self.render_mode == "human":
             self.render()
-        return batch.buf.obs[0].copy(), float(batch.buf.rew[0]), bool(status), False, info
+        obs = batch.buf.obs[0].copy()
+        if self.privileged:
+            obs = self._with_privileged(obs)
+        return obs, float(batch.buf.rew[0]), bool(status), False, info
+
+    def _with_privileged(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        """The ``privileged=True`` observation: ``obs`` and the true state (``get_state``'s)."""
+        true_state = _privileged.vector(self._batch, 0)
+        return {_privileged.OBS_KEY: obs, _privileged.PRIVILEGED_KEY: true_state}
 
     def _episode_steps(self) -> int:
         """Episode length ``T`` of the default failure penalty (see Rewards)."""

@@ -22,6 +22,14 @@ WAKE_SCALE = 2.0
 SENSOR_NAMES = ("eta", "eta_dot", "eta_ddot", "stroke", "stroke_rate", "action")
 
 
+def state_names(asm: Assembled) -> list[str]:
+    """Names of the model state's entries, in the layout of ``physics.model.state_offsets``."""
+    N, Nw = asm.n_modes, asm.n_wake
+    names = [f"y_{n + 1}" for n in range(N)] + [f"y_dot_{n + 1}" for n in range(N)]
+    names += ["zeta", "zeta_dot"]
+    return names + [f"q_{j + 1}" for j in range(Nw)] + [f"q_dot_{j + 1}" for j in range(Nw)]
+
+
 def observation_layout(cfg, asm: Assembled) -> tuple[tuple[str, ...], np.ndarray]:
     """Names and scales of the observation entries (``obs * scale`` = physical).
 
@@ -35,9 +43,7 @@ def observation_layout(cfg, asm: Assembled) -> tuple[tuple[str, ...], np.ndarray
     scale = [e, e * w1, e * w1 * w1, e, e * w1, 1.0]
     if cfg.observation == "full":
         N, Nw = asm.n_modes, asm.n_wake
-        names += [f"y_{n + 1}" for n in range(N)] + [f"y_dot_{n + 1}" for n in range(N)]
-        names += ["zeta", "zeta_dot"]
-        names += [f"q_{j + 1}" for j in range(Nw)] + [f"q_dot_{j + 1}" for j in range(Nw)]
+        names += state_names(asm)
         scale += [e] * N + [e * w1] * N + [e, e * w1]
         scale += [WAKE_SCALE] * Nw + [WAKE_SCALE * w1] * Nw
     if cfg.include_flow_speed:
