@@ -34,6 +34,8 @@ class SensorNoise(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     ``std=0.05`` is 5 % of the reference amplitude. The noise generator is
     seeded at ``reset(seed=s)`` from ``s`` (an independent stream: the
     physics is the same with and without noise) and is otherwise fresh.
+    On a ``privileged=True`` env it adds the noise to the ``"obs"`` entry
+    only: the true state stays exact (it is the teacher's, not a sensor's).
 
     Parameters
     ----------
@@ -46,7 +48,10 @@ class SensorNoise(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
         gym.utils.RecordConstructorArgs.__init__(self, std=std)
         require_env(env)
         super().__init__(env)
-        shape = self.observation_space.shape
+        space = self.observation_space
+        #: The Dict entry that holds the sensors (``privileged=True``), or None.
+        self._key = "obs" if isinstance(space, gym.spaces.Dict) and "obs" in space.spaces else None
+        shape = (space[self._key] if self._key else space).shape
         try:
             arr = np.broadcast_to(np.asarray(std, dtype=np.float64), shape).copy()
         except (TypeError, ValueError):
@@ -70,6 +75,11 @@ class SensorNoise(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
             self._rng = noise_rng(seed)
         return super().reset(seed=seed, options=options)
 
-    def observation(self, observation: np.ndarray) -> np.ndarray:
+    def observation(self, observation: Any) -> Any:
+        if self._key is not None:
+            return {**observation, self._key: self._noisy(observation[self._key])}
+        return self._noisy(observation)
+
+    def _noisy(self, observation: np.ndarray) -> np.ndarray:
         noise = self._rng.standard_normal(observation.shape, dtype=np.float32)
         return observation + self.std * noise
