@@ -117,6 +117,11 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     ``stiffness_work`` (``0.5 (k_new - k_old) stroke**2`` at the start of
     the interval: work done on the absorber by changing its spring) and
     ``stiffness_work_total`` (summed since the reset).
+    ``stiffness_passive=True`` makes the spring energy-feasible: softenings
+    always apply, a stiffening only as far as the energy earlier softenings
+    took out pays for it, so ``stiffness_work_total <= 0`` after every step
+    (``vivenv.envs.stiffness.feasible_spring``); False (default) is the ideal
+    spring, which may feed energy in.
 
     ## Observation Space
 
@@ -228,7 +233,8 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     ``control_dt``), ``warmup`` (0.0, at most 1e4),
     ``failure_penalty`` (None, see Rewards), ``k_min`` (5), ``k_max`` (150),
     ``stiffness_map`` ("log"), ``k_rate`` (20 per time unit; None: no limit;
-    these four act with ``control="semi-active-kc"`` only), ``privileged`` (False;
+    these four act with ``control="semi-active-kc"`` only), ``stiffness_passive``
+    (False; True needs ``control="semi-active-kc"``), ``privileged`` (False;
     see Observation Space), ``render_mode`` (None |
     "rgb_array": a 240 x 480 x 3 uint8 frame of the deflected beam, drawn
     ``exaggeration`` times its true displacement (factor printed in the
@@ -308,6 +314,7 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         k_rate: float | None = K_RATE,
         device: str = "viscous",
         privileged: bool = False,
+        stiffness_passive: bool = False,
     ) -> None:
         self.privileged = _privileged.check(privileged)
         self._settings = dict(
@@ -319,6 +326,8 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         self._settings.update(k_min=k_min, k_max=k_max, stiffness_map=stiffness_map, k_rate=k_rate)
         if device != "viscous":  # only then: the settings of a viscous env stay as they were
             self._settings["device"] = device
+        if stiffness_passive is not False:  # likewise: the default settings are unchanged
+            self._settings["stiffness_passive"] = stiffness_passive
         cfg = _core.make_config(params=params, flow_speed=flow_speed, **self._settings)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(

@@ -142,6 +142,7 @@ class EnvConfig:
     stiffness_map: str = "log"
     k_rate: float | None = S.K_RATE
     device: str = "viscous"
+    stiffness_passive: bool = False
 
     @property
     def tmd(self) -> bool:
@@ -231,6 +232,7 @@ def make_config(
     stiffness_map: str = "log",
     k_rate: float | None = S.K_RATE,
     device: str = "viscous",
+    stiffness_passive: bool = False,
 ) -> EnvConfig:
     """Validate the environment's keyword arguments (ValueError / TypeError)."""
     p = _resolve_params(params, absorber)
@@ -254,6 +256,7 @@ def make_config(
     c_top = max(p.c, c_max if control in ("semi-active", "semi-active-kc") else 0.0)
     h_max = absorber_step_limit(p, c_top)
     kc = S.validate(k_min, k_max, stiffness_map, k_rate)
+    stiffness_passive = S.check_passive(stiffness_passive, control)
     if control == "semi-active-kc":
         h_k = S.spring_step_limit(p, max(kc[1], p.k), c_min, c_top)
         if h_k < h_max and isinstance(dt, (int, float)) and dt > STEP_LIMIT_MARGIN * h_k:
@@ -296,6 +299,7 @@ def make_config(
         stiffness_map=kc[2],
         k_rate=kc[3],
         device=device,
+        stiffness_passive=stiffness_passive,
     )
 
 

@@ -39,11 +39,12 @@ from ..physics.model import M_PHI_MID, M_PHI_TMD, KernelModel, state_offsets
 from . import actions as A
 from . import stiffness as S
 
-# These kernels inline physics.kernels, physics.model and actions.damping_of_action.
+# These kernels inline physics.kernels, physics.model, actions.damping_of_action and
+# stiffness.feasible_spring.
 _HERE = Path(__file__).resolve().parent
 drop_stale(_HERE, "row_step.*.nb[ic]",
            [_HERE.parent / "physics" / "kernels.py", _HERE.parent / "physics" / "model.py",
-            _HERE / "actions.py"])  # fmt: skip
+            _HERE / "actions.py", _HERE / "stiffness.py"])  # fmt: skip
 
 #: Settings the compiled step reads, one record per environment (``step_config``).
 STEP_CONFIG = np.dtype(
@@ -70,6 +71,7 @@ STEP_CONFIG = np.dtype(
         ("k_log_map", np.bool_),
         ("k_step", np.float64),  # largest change per interval (inf: no rate limit)
         ("k_passive", np.float64),  # the spring of the other modes: params.k
+        ("k_feasible", np.bool_),  # stiffness_passive: the spring never supplies net energy
     ]
 )
 #: Columns of the per-row auxiliary output.
@@ -129,6 +131,7 @@ def step_config(cfg) -> np.ndarray:
     kc["k_log_map"] = cfg.stiffness_map == "log"
     kc["k_step"] = S.k_step(cfg)
     kc["k_passive"] = cfg.params.k
+    kc["k_feasible"] = cfg.stiffness_passive
     return kc
 
 
@@ -201,6 +204,7 @@ def _put(o, j, v):
 
 
 _damping_of_action = njit(cache=True)(A.damping_of_action)
+_feasible_spring = njit(cache=True)(S.feasible_spring)
 _action_of_damping = njit(cache=True)(A.action_of_damping)
 
 
@@ -217,7 +221,9 @@ def spring(b, k, buf):
     The commanded action (clipped) maps to a target on ``[k_min, k_max]``; the
     applied spring moves towards it by at most ``k_step``. The change at the
     interval's start, at stroke ``s = aux[AX_STROKE]``, does the work
-    ``0.5 (k_new - k_old) s**2`` on the absorber.
+    ``0.5 (k_new - k_old) s**2`` on the absorber. With ``k_feasible``
+    (``stiffness_passive``) a stiffening is cut to what the energy taken out
+    by earlier softenings pays for (``stiffness.feasible_spring``).
     """
     if not k.var_k:
         return k.k_passive
@@ -226,10 +232,12 @@ def spring(b, k, buf):
     target = _damping_of_action(ka, k.k_min, k.k_max, k.k_log_map)
     prev = r[AX_STIFFNESS]
     ks = min(max(target, prev - k.k_step), prev + k.k_step)
+    s = r[AX_STROKE]
+    if k.k_feasible and ks > prev:
+        ks = _feasible_spring(prev, ks, s, r[AX_K_WORK_TOTAL])
     if ks != target:
         ka = _action_of_damping(ks, k.k_min, k.k_max, k.k_log_map)
         ka = min(max(ka, -1.0), 1.0)
-    s = r[AX_STROKE]
     work = 0.5 * (ks - prev) * s * s
     r[AX_STIFFNESS] = ks
     r[AX_K_ACTION] = ka

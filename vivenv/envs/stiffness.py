@@ -25,6 +25,18 @@ variable-preload springs (e.g. a motor-driven diamond spring, Nagarajaiah's
 SAIVS device) retune over seconds, many vibration periods; ``k_rate = 20``
 crosses the range from 10.6 to 100 in 4.5 time units (6 first-mode periods).
 ``k_rate=None`` is an idealised spring that jumps within one interval.
+
+Energy-feasible spring (``stiffness_passive=True``, ``docs/model.md`` 1.6):
+the device never has supplied net energy to the absorber. Under a
+zero-order hold the spring changes at an interval's start at stroke ``s``;
+a softening (``dk < 0``) takes ``0.5 |dk| s**2`` out of the absorber and is
+always applied; a stiffening puts ``0.5 dk s**2`` in, which is exactly zero
+only at ``s = 0`` (a sampled stroke never is), so it is applied only to the
+extent the energy taken out by the episode's earlier softenings pays for it
+(``feasible_spring``): the running sum ``info["stiffness_work_total"]``
+stays <= 0 after every step, exactly in floating point. A resetting /
+switching law (soften at the peak stroke, stiffen near the zero crossing)
+loses little to this rule; a law that stiffens at large stroke is cut.
 """
 
 from __future__ import annotations
@@ -45,6 +57,18 @@ K_MAX = 150.0
 K_RATE = 20.0
 #: Step-limit scan of ``spring_step_limit``: damping values between c_min and c_max.
 _N_DAMPING = 65
+
+
+def check_passive(stiffness_passive, control) -> bool:
+    """Checked ``stiffness_passive``: a bool, True only with ``control="semi-active-kc"``."""
+    if not isinstance(stiffness_passive, (bool, np.bool_)):
+        raise TypeError(f"stiffness_passive must be a bool, got {stiffness_passive!r}")
+    if stiffness_passive and control != "semi-active-kc":
+        raise ValueError(
+            f"stiffness_passive=True needs control='semi-active-kc' (a variable spring), "
+            f"got control={control!r}"
+        )
+    return bool(stiffness_passive)
 
 
 def validate(k_min, k_max, stiffness_map, k_rate) -> tuple[float, float, str, float | None]:
@@ -137,6 +161,29 @@ def stiffness_to_action(cfg, k):
     a = action_of_stiffness(k, cfg.k_min, cfg.k_max, cfg.stiffness_map == "log")
     a = np.clip(a, -1.0, 1.0)
     return float(a) if a.ndim == 0 else a
+
+
+def feasible_spring(prev, ks, s, work_total):
+    """The stiffening ``prev -> ks`` (``ks > prev``) cut to what the energy store pays for.
+
+    ``work_total`` (<= 0) is the spring work summed since the reset, so
+    ``-work_total`` is the energy earlier softenings took out. Returns ``ks``
+    if ``0.5 (ks - prev) s**2 <= -work_total``, else the spring whose work
+    uses the store up to a ``1e-12`` margin, else ``prev``: the returned
+    spring's work, computed as ``row_step.spring`` computes it, keeps
+    ``work_total + work <= 0`` (checked, not assumed: rounding of
+    ``prev + dk - prev`` is caught and falls back to ``prev``).
+    Compiled into the row step; plain floats in, a float out.
+    """
+    s2 = s * s
+    if 0.5 * (ks - prev) * s * s + work_total <= 0.0:
+        return ks
+    if s2 == 0.0 or not work_total < 0.0:
+        return prev
+    cut = prev + (-2.0 * work_total / s2) * (1.0 - 1e-12)
+    if cut < ks and 0.5 * (cut - prev) * s * s + work_total <= 0.0:
+        return cut
+    return prev
 
 
 def k_step(cfg) -> float:
