@@ -4,8 +4,8 @@ Modules: ``base`` (the controller interface, passive absorbers),
 ``groundhook`` (the groundhook family, velocity feedback, the speed-scheduled
 laws), ``lqg`` (LQG and clipped-optimal on the linearised model; its design
 and Kalman filter in ``lqg_design``), ``stiffness`` (the variable-stiffness
-absorber's laws), ``mr`` (the MR damper's laws), ``policy`` (a trained policy
-as a controller).
+absorber's laws; ``resetting``: those for its energy-feasible spring),
+``mr`` (the MR damper's laws), ``policy`` (a trained policy as a controller).
 
 Below: each family's ``register`` lines (``agents.registry``). The builders
 are named by strings and imported only when a controller is built, so
@@ -18,6 +18,7 @@ from ..registry import ControllerSpec, register
 _BASE = "agents.control.base:"
 _GH = "agents.control.groundhook:"
 _KC = "agents.control.stiffness:"
+_RS = "agents.control.resetting:"
 _MR = "agents.control.mr:"
 _TUNERS = "agents.evaluation.tuners:"
 
@@ -64,6 +65,11 @@ for spec in (
                    tuner=_TUNERS + "scheduled_kc", control_class="semi-active-kc"),
     ControllerSpec("kc-retuning", _KC + "build_retuning", needs_tuning=True,
                    tuner=_TUNERS + "retuning_kc", control_class="semi-active-kc"),
+    # on the energy-feasible spring (stiffness_passive=True, agents.control.resetting)
+    ControllerSpec("kc-resetting", _RS + "build_resetting", needs_tuning=True,
+                   tuner=_TUNERS + "resetting_kc", control_class="semi-active-kc"),
+    ControllerSpec("kc-retuning-feasible", _RS + "build_retuning_feasible", needs_tuning=True,
+                   tuner=_TUNERS + "retuning_kc_feasible", control_class="semi-active-kc"),
 ):  # fmt: skip
     register(spec)
 

@@ -39,6 +39,8 @@ the evaluated condition itself, named ``NAME (oracle)``.
 (``--quick``: a small version). ``--damper v1`` evaluates the semi-active
 laws on ``vivenv/BeamTMD-v1``'s damper (``c`` in [0.05, 18], log map; the
 suite's); a trained policy always runs on the damper it was trained with.
+``--stiffness-passive`` runs the variable-spring controllers on the
+energy-feasible spring (``vivenv.envs.stiffness``), with their constants.
 
 Statistics (``agents.evaluation.stats``): per controller, the interquartile mean of the
 per-episode RMS divided by the best passive design's on the same episode,
@@ -157,6 +159,9 @@ class EvaluateArgs:
     counterparts (default output ``results/mr``)."""
     baseline: str = REF_BEST
     """Controller the probability of improvement is measured against."""
+    stiffness_passive: bool = False
+    """Run the variable-spring controllers on the energy-feasible spring
+    (``stiffness_passive=True``, ``vivenv.envs.stiffness``); the others have none."""
     debug: bool = False
     """Show the traceback of an error."""
 
@@ -207,6 +212,8 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
                    help="mr: the MR damper's laws beside their viscous counterparts")  # fmt: skip
     p.add_argument("--baseline", default=d.baseline,
                    help="controller of the probability of improvement (default best-passive)")
+    p.add_argument("--stiffness-passive", action="store_true",
+                   help="the variable-spring controllers on the energy-feasible spring")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     args = EvaluateArgs(**vars(p.parse_args(argv)))
     if args.quick and args.suite is None:
@@ -214,7 +221,8 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
     if args.suite is not None:
         given = [o for o, v in (("--set", args.sets), ("--noise", args.noise),
                  ("--lag", args.lag), ("--ramp", args.ramp), ("--turbulence", args.turbulence),
-                 ("--retune", args.retune)) if v]  # fmt: skip
+                 ("--retune", args.retune), ("--stiffness-passive", args.stiffness_passive))
+                 if v]  # fmt: skip
         if given:
             raise UsageError(f"argument --suite: the suite fixes its conditions; drop "
                              f"{', '.join(given)}")  # fmt: skip
@@ -287,8 +295,11 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
                          f"{one_line(err)}") from None  # fmt: skip
     t0 = time.perf_counter()
     cache = args.tuning_cache if args.tuning_cache is not None else user_cache()
-    report = run_all(names, settings, cache, ready, retune=args.retune)
+    report = run_all(names, settings, cache, ready, retune=args.retune,
+                     stiffness_passive=args.stiffness_passive)  # fmt: skip
     report["settings"] = settings.to_dict()
+    if args.stiffness_passive:
+        report["settings"]["stiffness_passive"] = True
     groups = {label: [ready[r].name for r in runs] for label, runs in group_runs(names).items()}
     report["statistics"] = report_statistics(report["controllers"], groups, args.baseline,
                                              args.seed)  # fmt: skip

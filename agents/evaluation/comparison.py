@@ -146,8 +146,13 @@ def run_all(
     retune: bool = False,
     design: EvalSettings | None = None,
     tuned: dict[str, Any] | None = None,
+    stiffness_passive: bool = False,
 ) -> dict[str, Any]:
     """Evaluate every controller in ``names`` (plus the two ARR references).
+
+    ``stiffness_passive``: every variable-spring controller (``control_class``
+    "semi-active-kc") runs on the energy-feasible spring, with the constants
+    (or weights) it has; the laws made for it run on it anyway.
 
     ``ready``: the output of ``load_controllers`` if the caller checked them already.
     The tuned baselines are tuned on ``design`` (default: ``settings`` under the
@@ -174,6 +179,9 @@ def run_all(
             c = make_controller(n, oracle)
             c.name = n + ORACLE
             controllers.append(c)
+    if stiffness_passive:
+        for c in (c for c in controllers if control_class(c) == "semi-active-kc"):
+            c.env_kwargs = {**c.env_kwargs, "stiffness_passive": True}
     device = tuned_device()
     for c in controllers:
         params = c.env_kwargs.get("params")

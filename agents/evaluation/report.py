@@ -28,7 +28,7 @@ from .lineup import MR_POLICIES, REF_BEST, REF_NONE
 from .rollout import mean_rms, worst_rms
 
 CSV_FIELDS = ("controller", "u", "rms", "rms_std", "peak", "stroke", "energy", "power",
-              "arr_rms_vs_none", "arr_peak_vs_none", "arr_rms_vs_best_passive",
+              "supplied_energy", "arr_rms_vs_none", "arr_peak_vs_none", "arr_rms_vs_best_passive",
               "arr_peak_vs_best_passive", "optimality_gap", "failed")  # fmt: skip
 
 
@@ -150,6 +150,8 @@ def summarise(
             "max_stroke": float(max(r["stroke"] for r in rows)),
             "mean_energy": float(np.mean([r["energy"] for r in rows])),
             "mean_force_rms": float(np.mean([r.get("force_rms", 0.0) for r in rows])),
+            # net energy the device put in over the steady part (0 for a damper)
+            "mean_supplied_energy": float(np.mean([r.get("supplied_energy", 0.0) for r in rows])),
             "failed": int(sum(r["failed"] for r in rows)),
             "control": (classes or {}).get(name, "semi-active"),
             "controller": info[name],
@@ -238,7 +240,7 @@ def print_table(report: dict[str, Any]) -> None:
               "best reference's (semi-active only)")  # fmt: skip
     for col in ("controller", "mean RMS", "worst RMS", "speeds worse than none", "mean peak",
                 "ARR vs none %", "ARR vs best passive %", "gap", "max stroke", "damper energy",
-                "RMS force", "failed"):  # fmt: skip
+                "supplied energy", "RMS force", "failed"):  # fmt: skip
         if col == "controller":
             t.add_column(col, no_wrap=True)
         else:
@@ -250,7 +252,8 @@ def print_table(report: dict[str, Any]) -> None:
         t.add_row(label, f"{e['mean_rms']:.5f}", f"{e['worst_rms']:.5f}", worse,
                   f"{e['mean_peak']:.5f}", f"{e['arr_vs_none']:.1f}",
                   f"{e['arr_vs_best_passive']:.1f}", gap, f"{e['max_stroke']:.4f}",
-                  f"{e['mean_energy']:.3g}", f"{e['mean_force_rms']:.3g}",
+                  f"{e['mean_energy']:.3g}", f"{e.get('mean_supplied_energy', 0.0):.3g}",
+                  f"{e['mean_force_rms']:.3g}",
                   f"{e['failed']}")  # fmt: skip
     console = Console()
     if not console.is_terminal:  # a log file: do not squeeze the table into 80 columns

@@ -99,15 +99,16 @@ class _Accumulator:
     stroke: np.ndarray = field(init=False)
     power: np.ndarray = field(init=False)
     force_sq: np.ndarray = field(init=False)
+    supplied: np.ndarray = field(init=False)
     count: np.ndarray = field(init=False)
     alive: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        for name in ("sumsq", "peak", "stroke", "power", "force_sq", "count"):
+        for name in ("sumsq", "peak", "stroke", "power", "force_sq", "supplied", "count"):
             setattr(self, name, np.zeros(self.n))
         self.alive = np.ones(self.n, dtype=bool)
 
-    def add(self, infos: Sequence[dict[str, Any]], mask: np.ndarray) -> None:
+    def add(self, infos: Sequence[dict[str, Any]], mask: np.ndarray, dt: float) -> None:
         eta = np.array([i["eta_mid"] for i in infos], dtype=float)
         stroke = np.abs(np.array([i["stroke"] for i in infos], dtype=float))
         power = np.array([i["power"] for i in infos], dtype=float)
@@ -118,7 +119,22 @@ class _Accumulator:
         self.stroke = np.where(m, np.maximum(self.stroke, stroke), self.stroke)
         self.power += np.where(m, power, 0.0)
         self.force_sq += np.where(m, force * force, 0.0)
+        self.supplied += np.where(m, supplied_energy(infos, dt), 0.0)
         self.count += m
+
+
+def supplied_energy(infos: Sequence[dict[str, Any]], dt: float) -> np.ndarray:
+    """Energy each copy's device put into the structure over the last control interval.
+
+    The variable spring's work ``info["stiffness_work"]`` (``0.5 dk stroke**2``
+    at the interval's start) plus the actuator's ``info["actuator_power"] * dt``
+    (its mean of ``F v_rel`` over the interval's integration steps times the
+    interval; 0 without a force). A damper (viscous, MR) only dissipates: it
+    supplies nothing, its energy is ``energy``. Positive: energy put in.
+    """
+    spring = np.array([i.get("stiffness_work", 0.0) for i in infos], dtype=float)
+    actuator = np.array([i.get("actuator_power", 0.0) for i in infos], dtype=float)
+    return spring + actuator * dt
 
 
 def _control_dt(venv: Any) -> float:
@@ -158,7 +174,10 @@ def rollout(
         ``rms_episodes``: the RMS of each episode (inf if it failed), for the
         statistics over seeds and episodes (``agents.evaluation.stats``). ``force_rms``:
         the RMS actuator force over the steady part (0 for semi-active and
-        passive devices), the active controllers' effort.
+        passive devices), the active controllers' effort. ``supplied_energy``:
+        the net energy the device put in over the steady part (``supplied_energy``;
+        0 for dampers, the spring work of a variable spring, the actuator work
+        of active control; positive: energy in), mean over the episodes.
     """
     from vivenv.vector import BeamTMDVecEnv
 
@@ -182,6 +201,7 @@ def rollout(
         applied = BatchConditions(cond, venv, settings.seed)
         obs = applied.observe(obs)
         steady = np.zeros(len(speeds), dtype=bool)
+        dt = _control_dt(venv)
         for step in range(settings.n_steps):
             applied.before_step(step)
             action, _ = controller.predict(obs, deterministic=True)
@@ -189,12 +209,11 @@ def rollout(
             obs, _, dones, infos = venv.step(action)
             obs = applied.observe(obs)
             steady[:] = step >= settings.skip
-            acc.add(infos, steady)
+            acc.add(infos, steady, dt)
             # A failure is a termination (also on the last step), not the time limit.
             acc.alive &= np.array(["termination_reason" not in i for i in infos])
             if progress is not None:
                 progress(1)
-        dt = _control_dt(venv)
     finally:
         venv.close()
     return _rows(settings, acc, dt)
@@ -221,6 +240,7 @@ def _rows(settings: EvalSettings, acc: _Accumulator, dt: float) -> list[dict[str
                 "energy": float(energy[s].mean()),
                 "power": float(power[s].mean()),
                 "force_rms": float(force_rms[s].mean()),
+                "supplied_energy": float(acc.supplied[s].mean()),
                 "failed": int((~acc.alive[s]).sum()),
                 "rms_episodes": [float(x) if a else math.inf
                                  for x, a in zip(rms[s], acc.alive[s], strict=True)],

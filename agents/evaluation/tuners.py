@@ -33,6 +33,7 @@ from vivenv.physics.mr_scaling import default_scaling
 from ..control.base import passive
 from ..control.groundhook import Groundhook, ScheduledDamping, ScheduledGroundhook, VelocityFeedback
 from ..control.mr import ConstantCommand, MRGroundhook
+from ..control.resetting import FeasibleRetuningKC, ResettingKC
 from ..control.stiffness import WINDOW, RetuningKC, ScheduledKC
 from .rollout import EvalSettings, mean_rms, rollout
 
@@ -239,6 +240,52 @@ def retuning_kc(dev: SystemParams, s: Any, done: dict[str, Any]) -> dict[str, An
     if res.fun < val:
         r0, a0, val = math.exp(float(res.x[0])), float(res.x[1]), float(res.fun)
     return {"ratio": r0, "angle": a0, "window": WINDOW, "mean_rms": val}
+
+#: Scans of the feasible-spring laws (``agents.control.resetting``).
+RESET_K0 = (8.0, 12.0, 18.0, 27.0, 40.0)
+RESET_DEPTHS = (0.3, 0.6, 0.9)
+FEASIBLE_DEPTHS = (0.02, 0.1)
+FEASIBLE_GATES = (0.25, 0.5, 1.0)
+
+
+def resetting_kc(dev: SystemParams, s: Any, done: dict[str, Any]) -> dict[str, Any]:
+    """(k0, depth, c) of ``ResettingKC``: a (k0, depth) scan at best-passive-kc's c,
+    then Nelder-Mead on (log k0, depth, log c) from its best."""
+    c0 = float(done.get("best-passive-kc", {}).get("c", 2.0))
+
+    def f(x: np.ndarray) -> float:
+        k0, depth, c = math.exp(x[0]), float(x[1]), math.exp(x[2])
+        if not (K_MIN <= k0 <= K_MAX and 0.0 <= depth <= 0.95
+                and KC_LOG_C_RANGE[0] <= x[2] <= KC_LOG_C_RANGE[1]):  # fmt: skip
+            return math.inf
+        return float(np.mean(_rms_per_speed(ResettingKC(dev, k0, depth, c), s)))
+
+    scan = [(f(np.array([math.log(k), d, math.log(c0)])), k, d)
+            for k in RESET_K0 for d in RESET_DEPTHS]  # fmt: skip
+    val, k0, d0 = min(scan)
+    x0 = np.array([math.log(k0), d0, math.log(c0)])
+    simplex = [x0, x0 + [0.15, 0, 0], x0 + [0, -0.1, 0], x0 + [0, 0, 0.5]]
+    res = minimize(f, x0, method="Nelder-Mead",
+                   options={"xatol": 0.01, "fatol": 1e-7, "maxfev": 24,
+                            "initial_simplex": simplex})  # fmt: skip
+    x = res.x if res.fun < val else x0
+    return {"k0": math.exp(float(x[0])), "depth": float(x[1]), "c": math.exp(float(x[2])),
+            "mean_rms": float(min(res.fun, val))}  # fmt: skip
+
+
+def retuning_kc_feasible(dev: SystemParams, s: Any, done: dict[str, Any]) -> dict[str, Any]:
+    """(depth, gate) of ``FeasibleRetuningKC`` on a grid, at kc-retuning's (ratio, angle)."""
+    base = done["kc-retuning"] if "kc-retuning" in done else retuning_kc(dev, s, done)
+    ratio, angle = float(base["ratio"]), float(base["angle"])
+
+    def f(depth: float, gate: float) -> float:
+        law = FeasibleRetuningKC(dev, ratio, angle, depth, gate, base.get("window", WINDOW))
+        return float(np.mean(_rms_per_speed(law, s)))
+
+    val, depth, gate = min((f(d, g), d, g) for d in FEASIBLE_DEPTHS for g in FEASIBLE_GATES)
+    return {"ratio": ratio, "angle": angle, "window": base.get("window", WINDOW),
+            "depth": depth, "gate": gate, "mean_rms": val}  # fmt: skip
+
 
 # ---------------------------------------------------------------- MR damper
 def mr_constant(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
