@@ -100,15 +100,17 @@ class _Accumulator:
     power: np.ndarray = field(init=False)
     force_sq: np.ndarray = field(init=False)
     supplied: np.ndarray = field(init=False)
+    last_stroke: np.ndarray = field(init=False)  # the stroke at the next interval's start
     count: np.ndarray = field(init=False)
     alive: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        for name in ("sumsq", "peak", "stroke", "power", "force_sq", "supplied", "count"):
+        for name in ("sumsq", "peak", "stroke", "power", "force_sq", "supplied", "last_stroke",
+                     "count"):  # fmt: skip
             setattr(self, name, np.zeros(self.n))
         self.alive = np.ones(self.n, dtype=bool)
 
-    def add(self, infos: Sequence[dict[str, Any]], mask: np.ndarray, dt: float) -> None:
+    def add(self, infos: Sequence[dict[str, Any]], mask: np.ndarray) -> None:
         eta = np.array([i["eta_mid"] for i in infos], dtype=float)
         stroke = np.abs(np.array([i["stroke"] for i in infos], dtype=float))
         power = np.array([i["power"] for i in infos], dtype=float)
@@ -119,22 +121,36 @@ class _Accumulator:
         self.stroke = np.where(m, np.maximum(self.stroke, stroke), self.stroke)
         self.power += np.where(m, power, 0.0)
         self.force_sq += np.where(m, force * force, 0.0)
-        self.supplied += np.where(m, supplied_energy(infos, dt), 0.0)
+        self.supplied += np.where(m, supplied_energy(infos, self.last_stroke), 0.0)
+        self.last_stroke = np.array([i["stroke"] for i in infos], dtype=float)
         self.count += m
 
 
-def supplied_energy(infos: Sequence[dict[str, Any]], dt: float) -> np.ndarray:
+def supplied_energy(infos: Sequence[dict[str, Any]], start_stroke: np.ndarray) -> np.ndarray:
     """Energy each copy's device put into the structure over the last control interval.
 
-    The variable spring's work ``info["stiffness_work"]`` (``0.5 dk stroke**2``
-    at the interval's start) plus the actuator's ``info["actuator_power"] * dt``
-    (its mean of ``F v_rel`` over the interval's integration steps times the
-    interval; 0 without a force). A damper (viscous, MR) only dissipates: it
-    supplies nothing, its energy is ``energy``. Positive: energy put in.
+    The variable spring's work ``info["stiffness_work"]`` (``0.5 dk s**2`` at
+    the interval's start) plus the actuator's work: its force is held over
+    the interval (a zero-order hold), so ``int F v_rel dt = F (s_end - s_start)``
+    exactly, ``s`` the stroke (``info["stroke"]`` at the end, ``start_stroke``
+    at the start). A damper (viscous, MR) only dissipates and supplies
+    nothing (its force is not ``info["force"]``; its energy is ``energy``).
+    Positive: energy put in.
     """
     spring = np.array([i.get("stiffness_work", 0.0) for i in infos], dtype=float)
-    actuator = np.array([i.get("actuator_power", 0.0) for i in infos], dtype=float)
-    return spring + actuator * dt
+    force = np.array([i["force"] for i in infos], dtype=float)
+    stroke = np.array([i["stroke"] for i in infos], dtype=float)
+    return spring + force * (stroke - start_stroke)
+
+
+def _reset_stroke(venv: Any, obs: np.ndarray) -> np.ndarray:
+    """The stroke after the reset, from the true (noise-free) reset observation."""
+    names = list(venv.get_attr("obs_names", [0])[0])
+    if "stroke" not in names:
+        return np.zeros(obs.shape[0])
+    j = names.index("stroke")
+    scale = np.asarray(venv.get_attr("obs_scale", [0])[0], dtype=float)
+    return np.asarray(obs, dtype=float)[:, j] * scale[j]
 
 
 def _control_dt(venv: Any) -> float:
@@ -198,10 +214,10 @@ def rollout(
         acc = _Accumulator(len(speeds))
         # A warm-up that diverged shows as a "diverged" termination on the first step.
         obs = venv.reset()
+        acc.last_stroke = _reset_stroke(venv, obs)
         applied = BatchConditions(cond, venv, settings.seed)
         obs = applied.observe(obs)
         steady = np.zeros(len(speeds), dtype=bool)
-        dt = _control_dt(venv)
         for step in range(settings.n_steps):
             applied.before_step(step)
             action, _ = controller.predict(obs, deterministic=True)
@@ -209,11 +225,12 @@ def rollout(
             obs, _, dones, infos = venv.step(action)
             obs = applied.observe(obs)
             steady[:] = step >= settings.skip
-            acc.add(infos, steady, dt)
+            acc.add(infos, steady)
             # A failure is a termination (also on the last step), not the time limit.
             acc.alive &= np.array(["termination_reason" not in i for i in infos])
             if progress is not None:
                 progress(1)
+        dt = _control_dt(venv)
     finally:
         venv.close()
     return _rows(settings, acc, dt)
