@@ -147,14 +147,22 @@ class FeasibleRetuningKC(RetuningKC):
         cheap = (s * v >= 0.0) & (np.abs(s) <= self.gate * amp)
         harvest = (s * v < 0.0) & self._rising  # the first interval after the peak
         self._rising = s * v >= 0.0
-        cmd = np.where(target <= k, target,
-                       np.where(cheap, target, np.where(harvest, k * (1.0 - self.depth), k)))
+        cmd = np.where(
+            target <= k,
+            target,
+            np.where(cheap, target, np.where(harvest, k * (1.0 - self.depth), k)),
+        )
         return _kc_actions(self.info, cmd, self.damper.damping(phys))  # fmt: skip
 
     def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "name": self.name, "depth": self.depth,
-                "gate": self.gate, "timing": "soften at once; stiffen only early in a swing "
-                "(|s| <= gate A); soften by depth while the stroke returns, to pay for it"}
+        return {
+            **super().describe(),
+            "name": self.name,
+            "depth": self.depth,
+            "gate": self.gate,
+            "timing": "soften at once; stiffen only early in a swing "
+            "(|s| <= gate A); soften by depth at the peak stroke, to pay for it",
+        }
 
 
 # ---------------------------------------------------------------- builders
