@@ -1,0 +1,74 @@
+"""The documentation: the site builds with warnings as errors; the README keeps its commands.
+
+The site build (MkDocs with mkdocstrings, ``mkdocs.yml``) fails on a broken
+link or anchor, a missing figure under ``results/``, and an API page whose
+module or object no longer exists, so those fail the test suite. It writes
+only into a temporary folder.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / "README.md"
+INSTALL = 'python -m pip install -c constraints.txt -e ".[all]" && '
+#: A fenced block: the opening fence with its info string, the body, the closing fence.
+FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```[ \t]*$", re.M | re.S)
+
+
+def fenced_blocks(text: str) -> list[tuple[str, list[str]]]:
+    """Each fenced block's language and its lines that are neither blank nor comments."""
+    out = []
+    for m in FENCE.finditer(text):
+        lines = [ln.strip() for ln in m.group(2).splitlines()]
+        out.append((m.group(1).strip(), [ln for ln in lines if ln and not ln.startswith("#")]))
+    return out
+
+
+@pytest.mark.docs
+def test_site_builds_strict_into_a_temporary_folder(tmp_path) -> None:
+    pytest.importorskip("mkdocs", reason="the docs extra (part of all) builds the site")
+    pytest.importorskip("material", reason="the docs extra: mkdocs-material")
+    pytest.importorskip("mkdocstrings_handlers.python", reason="the docs extra: mkdocstrings")
+    site = tmp_path / "site"
+    had_site = (REPO / "site").exists()
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}  # Material's banner, not a warning
+    cmd = [sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet",
+           "--config-file", str(REPO / "mkdocs.yml"), "--site-dir", str(site)]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert (site / "index.html").is_file() and (site / "api" / "vivenv" / "index.html").is_file()
+    # The API pages hold the docstrings, and the figures of results/ came along.
+    assert "BeamTMDEnv" in (site / "api" / "envs" / "index.html").read_text()
+    assert (site / "repo" / "results" / "robustness" / "heatmap.png").is_file()
+    assert (REPO / "site").exists() == had_site  # nothing written into the repository
+
+
+def test_readme_has_exactly_the_two_setup_command_blocks() -> None:
+    blocks = fenced_blocks(README.read_text())
+    assert [lang for lang, _ in blocks] == ["bash", "bash"], blocks
+    (main_job,), (suite,) = (lines for _, lines in blocks)
+    assert main_job == INSTALL + "python -m agents.evaluate"
+    assert suite == INSTALL + "python -m pytest"
+
+
+def test_ci_runs_the_readme_test_command_verbatim() -> None:
+    (_, (suite,)) = fenced_blocks(README.read_text())[1]
+    ci = (REPO / ".ci" / "run").read_text().splitlines()
+    assert suite in ci, f"{suite!r} is not a line of .ci/run"
+
+
+def test_readme_links_point_at_files_that_exist() -> None:
+    text = README.read_text()
+    targets = re.findall(r"\]\(([^)\s#]+)(?:#[^)]*)?\)", text)
+    local = [t for t in targets if not re.match(r"^[a-z][a-z0-9+.-]*:", t)]
+    assert len(local) >= 10  # the docs pages and the figures
+    missing = [t for t in local if not (REPO / t).exists()]
+    assert not missing, missing
