@@ -40,10 +40,12 @@ def test_site_builds_strict_into_a_temporary_folder(tmp_path) -> None:
     site = tmp_path / "site"
     had_site = (REPO / "site").exists()
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}  # Material's banner, not a warning
-    cmd = [sys.executable, "-m", "mkdocs", "build", "--strict", "--quiet",
+    # Not --quiet: it hides the warnings from the count that --strict fails on.
+    cmd = [sys.executable, "-m", "mkdocs", "build", "--strict",
            "--config-file", str(REPO / "mkdocs.yml"), "--site-dir", str(site)]  # fmt: skip
     proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=240)
-    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    warnings = [ln for ln in proc.stderr.splitlines() if ln.startswith(("WARNING", "ERROR"))]
+    assert proc.returncode == 0 and not warnings, "\n".join(warnings) or proc.stderr[-3000:]
     assert (site / "index.html").is_file() and (site / "api" / "vivenv" / "index.html").is_file()
     # The API pages hold the docstrings, and the figures of results/ came along.
     assert "BeamTMDEnv" in (site / "api" / "envs" / "index.html").read_text()
