@@ -1,6 +1,6 @@
 """Cost of the ``mpc`` reference per control step, at its default settings.
 
-Times ``agents.references.MPC`` live (no cache) on the evaluation's default
+Times ``agents.references.mpc.MPC`` live (no cache) on the evaluation's default
 system (the Den Hartog device on the ``vivenv/BeamTMD-v1`` damper, the
 scheduled hybrid groundhook law as the tail), planning at every step
 (``skip = 0``: the whole episode is the window), for one episode at
@@ -21,10 +21,11 @@ import statistics
 import time
 from dataclasses import asdict
 
-from agents.references import MPC, WARM_START_LAW, MPCSettings
+from agents.evaluation.rollout import DEFAULT_SPEEDS, EvalSettings, mean_rms, rollout
+from agents.evaluation.tuning import lookup
+from agents.references import WARM_START_LAW
+from agents.references.mpc import MPC, MPCSettings
 from agents.registry import make_controller
-from agents.rollout import DEFAULT_SPEEDS, EvalSettings, mean_rms, rollout
-from agents.tuning import lookup
 
 WARMUP_STEPS = 5
 
@@ -50,7 +51,8 @@ def main() -> None:
     args = p.parse_args()
     tuned = lookup(EvalSettings(), log=lambda _: None)
     if WARM_START_LAW not in tuned:
-        raise SystemExit("the committed tuned baselines are missing (agents/tuned_baselines.json)")
+        raise SystemExit("the committed tuned baselines are missing "
+                         "(agents/evaluation/tuned_baselines.json)")
     print(f"mpc defaults: {asdict(MPCSettings())}")
     measure((1.0,), 1, args.steps, tuned)
     measure(DEFAULT_SPEEDS, 2, args.steps, tuned)

@@ -15,7 +15,7 @@ step), ``summary.csv`` (RMS midspan amplitude over the way up and the way
 down per controller).
 
 The tuned constants come from the agents' tuning cache (committed
-``agents/tuned_baselines.json``); a law without them is left out.
+``agents/evaluation/tuned_baselines.json``); a law without them is left out.
 ``--quick``: a seconds-long smoke test (short ramp, the retuning law with
 untuned constants ratio 1, angle 45 degrees).
 
@@ -59,10 +59,10 @@ class Args(ExperimentArgs):
 
 def controllers(quick: bool) -> list[Any]:
     """The policy (if committed), the retuning law and the fixed-spring reference."""
-    from agents.kc_laws import RetuningKC
+    from agents.control.stiffness import RetuningKC
+    from agents.evaluation.rollout import EvalSettings
+    from agents.evaluation.tuning import DEFAULT_CACHE, lookup, tuned_device
     from agents.registry import make_controller
-    from agents.rollout import EvalSettings
-    from agents.tuning import DEFAULT_CACHE, lookup, tuned_device
 
     tuned = lookup(EvalSettings(), files=(DEFAULT_CACHE,), log=lambda _: None)
     out = []

@@ -1,4 +1,4 @@
-"""The interval estimators of agents.stats against closed forms and known cases."""
+"""The interval estimators of agents.evaluation.stats against closed forms and known cases."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from agents import stats
+from agents.evaluation import stats
 
 
 def test_iqm_of_known_samples() -> None:
