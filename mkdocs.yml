@@ -93,3 +93,10 @@ nav:
       - vivenv.wrappers: api/wrappers.md
       - vivenv.vector: api/vector.md
       - agents: api/agents.md
+      - agents.registry: api/agents_registry.md
+      - agents.control: api/agents_control.md
+      - agents.references: api/agents_references.md
+      - agents.training: api/agents_training.md
+      - agents.evaluation: api/agents_evaluation.md
+      - agents.tune: api/agents_tune.md
+      - agents.common: api/agents_common.md

@@ -78,6 +78,8 @@ class LQG(Controller):
         Weight of ``force**2`` per interval; default the env's
         ``effort_weight / F_max**2`` (the active reward's effort term).
 
+    Notes
+    -----
     The controller is stateful (one Kalman estimate per batch row). A row
     starts afresh on its first call after ``bind`` or ``reset()``, when the
     batch size or its observed flow speed changes, and where ``predict``'s

@@ -94,6 +94,8 @@ class RetuningKC(Controller):
     window : float
         Time constant of the sliding (exponential) windows, > 0.
 
+    Notes
+    -----
     The estimate is per batch row and restarts at ``bind`` or where
     ``episode_start`` is set, from the design frequency ``omega_1``.
     """
