@@ -326,6 +326,31 @@ def test_evaluate_on_a_new_grid_leaves_the_checkout_clean(tmp_path) -> None:
     assert (tmp_path / "out" / "results.json").is_file()
 
 
+def test_main_job_in_a_fresh_clone_writes_only_untracked_files(tmp_path) -> None:
+    # The README's command (no --out) on a tiny grid, in a fresh clone of this checkout's
+    # HEAD, running the clone's own code: its outputs go to the git-ignored runs/evaluate/main
+    # (named on the last line), so the clone stays clean; results/main is left as committed.
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("needs a git checkout")
+    clone = tmp_path / "clone"
+    subprocess.run(["git", "clone", "--quiet", str(REPO), str(clone)], check=True,
+                   capture_output=True, timeout=120)  # fmt: skip
+    committed = (clone / "results" / "main" / "results.json").read_bytes()
+    env = {**env_for_subprocess(tmp_path / "cache"), "PYTHONPATH": str(clone)}
+    argv = [sys.executable, "-m", "agents.evaluate", "-c", "none", "den-hartog", "--speeds",
+            "1.0", "--episodes", "1", "--warmup", "1", "--n-steps", "24", "--skip", "8"]
+    done = subprocess.run(argv, env=env, cwd=clone, capture_output=True, text=True,
+                          timeout=900)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    out = Path("runs", "evaluate", "main")
+    assert done.stdout.strip().splitlines()[-1].startswith(f"wrote {out}/results.json")
+    assert json.loads((clone / out / "results.json").read_text())["settings"]["speeds"] == [1.0]
+    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"],
+                            cwd=clone, capture_output=True, text=True, check=True).stdout
+    assert status == ""
+    assert (clone / "results" / "main" / "results.json").read_bytes() == committed
+
+
 def test_user_cache_location(monkeypatch, tmp_path) -> None:
     monkeypatch.setenv(tuning.CACHE_ENV_VAR, str(tmp_path))
     assert tuning.user_cache() == tmp_path / "tuned_baselines.json"

@@ -114,5 +114,9 @@ def test_suite_entries_describe_their_protocol_changes() -> None:
     assert by_name["ramp 0.7:1.5"].describe() == ("ramp 0.7:1.5:22.5; n_steps=2000; skip=200; "
                                                   "episodes=4")  # fmt: skip
     assert len(by_name) == 24 and by_name["nominal"].describe() == "nominal"
-    assert evaluate.parse_args(["--suite", "robustness"]).out.as_posix() == "results/robustness"
-    assert evaluate.parse_args([]).out.as_posix() == "results/main"
+    # The default outputs are untracked (runs/ is git-ignored); results/ only when asked.
+    assert evaluate.parse_args(["--suite", "robustness"]).out.as_posix() == (
+        "runs/evaluate/robustness")
+    assert evaluate.parse_args([]).out.as_posix() == "runs/evaluate/main"
+    assert evaluate.parse_args(["--device", "mr"]).out.as_posix() == "runs/evaluate/mr"
+    assert evaluate.parse_args(["--out", "results/main"]).out.as_posix() == "results/main"

@@ -1,12 +1,14 @@
 """Compare absorbers over a flow-speed grid across lock-in.
 
 Run without arguments for the main comparison (every classical controller
-and the committed trained policy on the default grid, results in
-``results/main/``)::
+and the committed trained policy on the default grid, results in the
+untracked ``runs/evaluate/main/``, named on the last line printed;
+``--out results/main`` rewrites the committed results, only when asked)::
 
     python -m agents.evaluate
+    python -m agents.evaluate --out results/main
     python -m agents.evaluate --controllers none best-passive runs/ppo_BeamTMD-v0_s0 \\
-        --speeds 0.5:1.6:12 --episodes 2 --out results/mine
+        --speeds 0.5:1.6:12 --episodes 2 --out runs/mine
 
 Per controller and speed: peak and RMS midspan amplitude over the steady
 part, maximum absorber stroke, damper energy, and the amplitude reduction
@@ -104,6 +106,9 @@ DEVICES = ("viscous", "mr")
 MAX_EPISODES = 1000
 MAX_N_STEPS = 10**6
 MAX_SEED = 2**32 - 1
+#: Default output root, relative to the working directory: untracked (``/runs/`` is
+#: git-ignored), so the main job never rewrites committed files unless ``--out`` says so.
+DEFAULT_OUT_ROOT = Path("runs") / "evaluate"
 
 
 @dataclass
@@ -125,8 +130,9 @@ class EvaluateArgs:
     skip: int = EvalSettings.skip
     """Leading control steps discarded as transient."""
     out: Path | None = None
-    """Output folder (JSON, CSV, plot); default ``results/main``, with ``suite``
-    ``results/<suite>`` (``results/<suite>-quick``)."""
+    """Output folder (JSON, CSV, plot); default ``runs/evaluate/main`` (git-ignored), with
+    ``suite`` ``runs/evaluate/<suite>`` (``<suite>-quick``), with ``device="mr"``
+    ``runs/evaluate/mr``. The committed ``results/...`` are rewritten only when named."""
     tuning_cache: Path | None = None
     """Writable JSON cache of the tuned baselines (default ``tuning.user_cache()``); the
     committed ``agents/evaluation/tuned_baselines.json`` is read first in any case."""
@@ -154,7 +160,7 @@ class EvaluateArgs:
     """Semi-active damper of the classical laws: v0 (default) or v1 (the suite's)."""
     device: str = "viscous"
     """``mr``: compare the MR damper's laws (``agents.control.mr``) with their viscous
-    counterparts (default output ``results/mr``)."""
+    counterparts (default output ``runs/evaluate/mr``)."""
     baseline: str = REF_BEST
     """Controller the probability of improvement is measured against."""
     debug: bool = False
@@ -179,7 +185,8 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
     p.add_argument("--skip", type=int_type(0, MAX_N_STEPS), default=d.skip,
                    help="leading steps discarded")  # fmt: skip
     p.add_argument("--out", type=Path, default=d.out,
-                   help="output folder (default results/main, or results/SUITE)")
+                   help=f"output folder (default {DEFAULT_OUT_ROOT}/main, or .../SUITE; "
+                   "--out results/main rewrites the committed results)")
     p.add_argument("--tuning-cache", type=Path, default=d.tuning_cache,
                    help="writable JSON cache of the tuned baselines (default: the user's "
                    "cache folder; $VIVENV_CACHE_DIR overrides it)")  # fmt: skip
@@ -233,7 +240,7 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
     if args.out is None:
         name = "main" if args.suite is None else args.suite + ("-quick" if args.quick else "")
         name = "mr" if args.device == "mr" else name
-        args.out = Path("results") / name
+        args.out = DEFAULT_OUT_ROOT / name
     check_writable_dir("--out", args.out)
     if args.tuning_cache is not None:
         check_cache_file(args.tuning_cache)
