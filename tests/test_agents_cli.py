@@ -326,6 +326,7 @@ def test_evaluate_on_a_new_grid_leaves_the_checkout_clean(tmp_path) -> None:
     assert (tmp_path / "out" / "results.json").is_file()
 
 
+@pytest.mark.slow  # a clone recompiles the numba kernels: minutes on a loaded machine
 def test_main_job_in_a_fresh_clone_writes_only_untracked_files(tmp_path) -> None:
     # The README's command (no --out) on a tiny grid, in a fresh clone of this checkout's
     # HEAD, running the clone's own code: its outputs go to the git-ignored runs/evaluate/main
