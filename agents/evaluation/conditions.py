@@ -10,7 +10,11 @@ for bit (``tests/test_conditions.py``). Scales (also in ``docs/evaluation.md``):
 
 - ``params``: plant parameters changed, ``("k", "x", 0.7)`` (k times 0.7) or
   ``("beta", "=", 0.1)`` (beta set to 0.1), applied to each controller's own
-  device (``SystemParams``), after the controller was designed. The
+  device (``SystemParams``), after the controller was designed. The wake
+  coefficients (``delta_w``, ``lam``, ``c_L``, ``Omega_0s``, ``c_D``) and the two
+  model-form options ``wake`` (``"uniform"``: one wake oscillator) and
+  ``nonlinearity`` (``"stretching"``: mid-plane stretching) are plant
+  parameters too; the options only take ``=`` and a name. The
   integration step is then chosen by the env (``dt=None``): a lighter or
   stiffer-damped absorber may need a smaller step (``absorber_step_limit``);
   where the default step is stable, ``dt=None`` picks it.
@@ -46,13 +50,17 @@ from typing import Any
 import numpy as np
 
 from vivenv import SystemParams
+from vivenv.physics.params import NONLINEARITIES, WAKE_MODELS
 
 #: Default correlation time of the turbulence (dimensionless time): about three
 #: shedding periods at u = 1 (``2 pi / Omega_0s`` = 0.71), 80 control steps.
 TURBULENCE_TIME = 2.0
-#: Plant parameters a condition may change (numeric ``SystemParams`` fields).
-PLANT_FIELDS = ("mu", "r", "c_L", "c_D", "Omega_0s", "lam", "delta_w", "beta", "k", "c",
-                "xi_tmd", "m_a")  # fmt: skip
+#: Plant parameters a condition may change by a number (numeric ``SystemParams`` fields).
+NUMERIC_FIELDS = ("mu", "r", "c_L", "c_D", "Omega_0s", "lam", "delta_w", "beta", "k", "c",
+                  "xi_tmd", "m_a")  # fmt: skip
+#: Model-form options a condition may set (``=`` only), with their allowed values.
+OPTION_FIELDS = {"wake": WAKE_MODELS, "nonlinearity": NONLINEARITIES}
+PLANT_FIELDS = (*NUMERIC_FIELDS, *OPTION_FIELDS)
 OPS = ("=", "x")
 
 
@@ -63,7 +71,8 @@ class Condition:
     Attributes
     ----------
     params : tuple of (name, op, value)
-        Plant changes: op ``"x"`` multiplies the design value, ``"="`` sets it.
+        Plant changes: op ``"x"`` multiplies the design value, ``"="`` sets it;
+        ``wake`` and ``nonlinearity`` take ``"="`` and one of their names.
     noise : float
         Sensor-noise std in observation units (``eta_ref`` for ``eta``), >= 0.
     lag : float
@@ -76,7 +85,7 @@ class Condition:
         Correlation time ``T`` of the turbulence (dimensionless time), > 0.
     """
 
-    params: tuple[tuple[str, str, float], ...] = ()
+    params: tuple[tuple[str, str, float | str], ...] = ()
     noise: float = 0.0
     lag: float = 0.0
     ramp: tuple[float, float, float] | None = None
@@ -85,11 +94,7 @@ class Condition:
 
     def __post_init__(self) -> None:
         for item in self.params:
-            if len(item) != 3 or item[0] not in PLANT_FIELDS or item[1] not in OPS:
-                raise ValueError(f"plant change must be (name, '='|'x', value) with name in "
-                                 f"{PLANT_FIELDS}, got {item!r}")  # fmt: skip
-            if not math.isfinite(item[2]):
-                raise ValueError(f"plant change {item[0]} must be finite, got {item[2]!r}")
+            _check_change(item)
         _check("noise", self.noise, 0.0, 1.0e3)
         _check("lag", self.lag, 0.0, 1.0e3)
         _check("turbulence", self.turbulence, 0.0, 1.0)
@@ -133,7 +138,8 @@ class Condition:
 
     def describe(self) -> str:
         """Short human-readable form, e.g. ``k x0.7, noise 0.1``."""
-        parts = [f"{n} x{v:g}" if op == "x" else f"{n}={v:g}" for n, op, v in self.params]
+        parts = [f"{n} x{v:g}" if op == "x" else f"{n}={v:g}" if n in NUMERIC_FIELDS
+                 else f"{n}={v}" for n, op, v in self.params]  # fmt: skip
         if self.noise:
             parts.append(f"noise {self.noise:g}")
         if self.lag:
@@ -145,6 +151,20 @@ class Condition:
         return ", ".join(parts) or "nominal"
 
 
+def _check_change(item: Any) -> None:
+    """ValueError unless ``item`` is a valid ``(name, op, value)`` plant change."""
+    if len(item) != 3 or item[0] not in PLANT_FIELDS or item[1] not in OPS:
+        raise ValueError(f"plant change must be (name, '='|'x', value) with name in "
+                         f"{PLANT_FIELDS}, got {item!r}")  # fmt: skip
+    name, op, value = item
+    if name in OPTION_FIELDS:
+        if op != "=" or value not in OPTION_FIELDS[name]:
+            raise ValueError(f"plant change {name} must be ({name!r}, '=', one of "
+                             f"{OPTION_FIELDS[name]}), got {item!r}")  # fmt: skip
+    elif isinstance(value, (bool, str)) or not math.isfinite(value):
+        raise ValueError(f"plant change {name} must be a finite number, got {value!r}")
+
+
 def _check(name: str, value: float, lo: float, hi: float) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f"{name} must be a number, got {value!r}")
@@ -152,13 +172,21 @@ def _check(name: str, value: float, lo: float, hi: float) -> None:
         raise ValueError(f"{name} must be in [{lo:g}, {hi:g}], got {value!r}")
 
 
-def parse_set(text: str) -> tuple[str, str, float]:
-    """``NAME=VALUE`` or ``NAME=xFACTOR`` -> ``(name, op, value)``; ValueError if malformed."""
+def parse_set(text: str) -> tuple[str, str, float | str]:
+    """``NAME=VALUE`` or ``NAME=xFACTOR`` -> ``(name, op, value)``; ValueError if malformed.
+
+    ``wake=NAME`` and ``nonlinearity=NAME`` take one of their option names.
+    """
     name, sep, value = text.partition("=")
     name, value = name.strip(), value.strip()
     if not sep or name not in PLANT_FIELDS:
         raise ValueError(f"expected NAME=VALUE or NAME=xFACTOR with NAME one of "
                          f"{', '.join(PLANT_FIELDS)}, got {text!r}")  # fmt: skip
+    if name in OPTION_FIELDS:
+        if value not in OPTION_FIELDS[name]:
+            raise ValueError(f"{name}: must be one of {', '.join(OPTION_FIELDS[name])}, "
+                             f"got {value!r}")  # fmt: skip
+        return name, "=", value
     op = "x" if value[:1] in ("x", "*") else "="
     try:
         number = float(value[1:] if op == "x" else value)

@@ -1,4 +1,5 @@
-"""The robustness suite: a fixed set of evaluation conditions (``--suite robustness``).
+"""The robustness suite: a fixed set of evaluation conditions (``--suite robustness``;
+``--suite model-form``: its wake-model conditions only, beside ``nominal``).
 
 Every controller is designed once, on the suite's nominal design (the
 default flow-speed grid 0.5-1.6, two episodes per speed, the default
@@ -42,7 +43,7 @@ from .report import episode_scores, print_statistics, report_statistics
 from .rollout import EvalSettings, change_vs
 from .tuning import load_or_optimise, user_cache
 
-SUITES = ("robustness",)
+SUITES = ("robustness", "model-form")
 #: Held-out flow speeds: between and beyond the design grid's (0.5, 0.6, ..., 1.6).
 HELD_OUT_SPEEDS = (0.35, 0.45, 0.55, 0.85, 1.15, 1.45, 1.7, 1.9, 2.2)
 #: Ramp conditions: longer episodes (2000 steps, 50 time units), four episodes.
@@ -72,7 +73,7 @@ class SuiteEntry:
         return "; ".join(parts) or "nominal"
 
 
-def _p(name: str, op: str, value: float) -> Condition:
+def _p(name: str, op: str, value: float | str) -> Condition:
     return Condition(params=((name, op, value),))
 
 
@@ -98,7 +99,28 @@ def robustness_suite() -> list[SuiteEntry]:
         SuiteEntry("combined", Condition(params=(("beta", "=", 0.2), ("k", "x", 0.9)),
                                          noise=0.1, lag=0.125, turbulence=0.05)),  # fmt: skip
     ]
-    return entries
+    return entries + model_form_suite()
+
+
+def model_form_suite() -> list[SuiteEntry]:
+    """The wake-model conditions (``--suite model-form`` adds ``nominal``).
+
+    The fluid model changes, every controller stays designed on the nominal one.
+    Ranges and sources in ``docs/evaluation.md``: the coupling ``A``
+    (``delta_w = A l / D``) and the wake damping ``eps`` (``lam``) x0.5 and x2,
+    ``C_L0`` (``c_L``) and the Strouhal number (``Omega_0s``) +-25 %, ``C_D``
+    (``c_D``) +-50 %, the single uniform wake oscillator and the mid-plane
+    (stretching) axial nonlinearity instead of the local one.
+    """
+    out = []
+    for label, name, factors in (("A", "delta_w", (0.5, 2.0)), ("eps", "lam", (0.5, 2.0)),
+                                 ("C_L0", "c_L", (0.75, 1.25)),
+                                 ("St", "Omega_0s", (0.75, 1.25)),
+                                 ("C_D", "c_D", (0.5, 1.5))):  # fmt: skip
+        out += [SuiteEntry(f"{label} x{f:g}", _p(name, "x", f)) for f in factors]
+    out += [SuiteEntry("one wake oscillator", _p("wake", "=", "uniform")),
+            SuiteEntry("mid-plane stretching", _p("nonlinearity", "=", "stretching"))]
+    return out
 
 
 def quick_suite() -> list[SuiteEntry]:
@@ -115,7 +137,14 @@ def quick_suite() -> list[SuiteEntry]:
         SuiteEntry("long episodes", overrides={"n_steps": 80}),
         SuiteEntry("combined", Condition(params=(("beta", "=", 0.2),), noise=0.1, lag=0.125,
                                          turbulence=0.05)),  # fmt: skip
+        SuiteEntry("one wake oscillator", _p("wake", "=", "uniform")),
     ]
+
+
+def quick_model_form_suite() -> list[SuiteEntry]:
+    """A small ``--suite model-form --quick``: nominal, one coefficient, one model form."""
+    return [SuiteEntry("nominal"), SuiteEntry("A x2", _p("delta_w", "x", 2.0)),
+            SuiteEntry("mid-plane stretching", _p("nonlinearity", "=", "stretching"))]
 
 
 #: The designs the suite's controllers are tuned on.
@@ -124,7 +153,11 @@ QUICK_DESIGN = EvalSettings(speeds=(0.8, 1.3), episodes=1, warmup=2.0, n_steps=4
                             env_kwargs=dict(V1_KWARGS))  # fmt: skip
 
 
-def entries(quick: bool = False) -> list[SuiteEntry]:
+def entries(quick: bool = False, suite: str = "robustness") -> list[SuiteEntry]:
+    """The conditions of ``suite`` (one of ``SUITES``), ``quick``: its small version."""
+    if suite == "model-form":
+        return quick_model_form_suite() if quick else [SuiteEntry("nominal"),
+                                                       *model_form_suite()]  # fmt: skip
     return quick_suite() if quick else robustness_suite()
 
 
@@ -182,7 +215,7 @@ def run_suite(args: Any) -> dict[str, Any]:
     if not args.quick:  # the protocol options apply to the full suite's design
         design = settings_of(args)
         design = replace(design, env_kwargs=dict(damper), condition=Condition())
-    suite = entries(args.quick)
+    suite = entries(args.quick, args.suite)
     # The references need the true plant; the suite's conditions are mostly not plants.
     names = expand_controllers(args.controllers) or default_controllers(references=False)
     if args.baseline not in names:
