@@ -41,6 +41,8 @@ FAKE_TUNED = {
     "groundhook-hybrid-scheduled": {"speeds": [0.8, 1.3], "angle": [70.0, 20.0]},
     "passive-kc-scheduled": {"speeds": [0.8, 1.3], "k": [15.0, 40.0], "c": [0.05, 0.05]},
     "kc-retuning": {"ratio": 0.8, "angle": 80.0, "window": 2.0},
+    "kc-resetting": {"k0": 20.0, "depth": 0.5, "c": 1.0},
+    "kc-retuning-feasible": {"ratio": 0.8, "angle": 80.0, "depth": 0.1, "gate": 0.5},
 }
 
 
@@ -356,9 +358,9 @@ def test_physics_fingerprint_follows_the_dynamics_only(monkeypatch) -> None:
                          check=True, cwd=Path(__file__).parents[1])  # fmt: skip
     assert out.stdout.strip() == h
     # a change of the dynamics (here: the reset draws) changes it
-    from vivenv.envs import config
+    from vivenv.envs import reset  # where the draws read it since the envs split
 
-    monkeypatch.setattr(config, "WAKE_AMPLITUDE_RANGE", (0.05, 0.16))
+    monkeypatch.setattr(reset, "WAKE_AMPLITUDE_RANGE", (0.05, 0.16))
     tuning.physics_fingerprint.cache_clear()
     try:
         assert tuning.physics_fingerprint() != h
