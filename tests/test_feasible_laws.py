@@ -73,7 +73,6 @@ def test_bad_constants(make, match):
         make()
 
 
-@pytest.mark.skipif(not POLICY.is_dir(), reason="the committed feasible policy is missing")
 def test_committed_feasible_policy_never_supplies_net_energy():
     policy = registry.make_controller(str(POLICY))
     assert policy.env_kwargs["stiffness_passive"] is True
