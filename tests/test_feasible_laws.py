@@ -93,3 +93,13 @@ def test_stiffness_passive_flag_moves_only_the_variable_springs():
     # feasible spring cannot pay for before it has softened: it stays near 10.6
     assert feas[names[0]]["mean_rms"] != ideal[names[0]]["mean_rms"]
     assert feas[names[0]]["mean_supplied_energy"] <= 0.0
+
+
+def test_stiffness_passive_flag_is_not_a_suite_option(tmp_path):
+    from agents.common.cli import UsageError
+    from agents.evaluation.command import parse_args
+
+    args = parse_args(["--stiffness-passive", "--out", str(tmp_path / "out")])
+    assert args.stiffness_passive is True
+    with pytest.raises(UsageError, match="fixes its conditions; drop --stiffness-passive"):
+        parse_args(["--suite", "robustness", "--stiffness-passive"])
