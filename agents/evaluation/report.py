@@ -257,5 +257,5 @@ def print_table(report: dict[str, Any]) -> None:
                   f"{e['failed']}")  # fmt: skip
     console = Console()
     if not console.is_terminal:  # a log file: do not squeeze the table into 80 columns
-        console = Console(width=160)
+        console = Console(width=190)  # 13 columns: no header wraps
     console.print(t)
