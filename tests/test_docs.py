@@ -1,9 +1,10 @@
-"""The documentation: the site builds with warnings as errors; the README keeps its commands.
+"""The documentation: the site builds with warnings as errors, its examples run as written.
 
 The site build (MkDocs with mkdocstrings, ``mkdocs.yml``) fails on a broken
-link or anchor, a missing figure under ``results/``, and an API page whose
-module or object no longer exists, so those fail the test suite. It writes
-only into a temporary folder.
+link or anchor, a missing figure under ``results/``, and an API page or
+cross-reference whose module or object no longer exists, so those fail the
+test suite. It writes only into a temporary folder. The README keeps its
+two set-up commands, and ``.ci/run`` runs the second verbatim.
 """
 
 from __future__ import annotations
@@ -30,6 +31,26 @@ def fenced_blocks(text: str) -> list[tuple[str, list[str]]]:
         lines = [ln.strip() for ln in m.group(2).splitlines()]
         out.append((m.group(1).strip(), [ln for ln in lines if ln and not ln.startswith("#")]))
     return out
+
+
+#: Pages whose Python examples run here, one interpreter per page (a page's
+#: blocks share it), with what each page's text says they give.
+EXAMPLES = {
+    "quickstart.md": "round(float(abs(traj.steady(0.5).midspan).max()), 4) == 0.0333",
+    "devices.md": 'info["damping"] == 0.05 and 10.6 < info["stiffness"] < 38.5',
+}
+#: Blocks of those pages left out (a text the block contains), and why.
+SKIPPED_BLOCKS = {
+    "quickstart.md": {
+        ".learn(10_000)": "10k PPO steps cost a minute of CPU; tests/test_env_episodes.py "
+        "and tests/test_vector.py train SB3 on the env and the vector env",
+    },
+}
+#: Pages whose Python examples are not run here, and why.
+NOT_RUN = {
+    "cluster.md": "needs ray[rllib], outside the cluster extra; "
+    "tests/test_tune.py::test_rllib_builds_the_env_in_its_workers runs the recipe where it is",
+}
 
 
 @pytest.mark.docs
@@ -74,3 +95,29 @@ def test_readme_links_point_at_files_that_exist() -> None:
     assert len(local) >= 10  # the docs pages and the figures
     missing = [t for t in local if not (REPO / t).exists()]
     assert not missing, missing
+
+
+def test_every_page_with_python_examples_is_run_or_says_why() -> None:
+    pages = {p.name for p in (REPO / "docs").rglob("*.md") if "```python" in p.read_text()}
+    assert pages == set(EXAMPLES) | set(NOT_RUN)
+
+
+@pytest.mark.docs
+@pytest.mark.parametrize("page", sorted(EXAMPLES))
+def test_python_examples_run_as_written(page: str, tmp_path) -> None:
+    skip = SKIPPED_BLOCKS.get(page, {})
+    every = [body for _, body in _python_blocks((REPO / "docs" / page).read_text())]
+    blocks = [b for b in every if not any(s in b for s in skip)]
+    assert blocks and len(every) - len(blocks) == len(skip), page  # each skip still matches
+    script = "\n\n".join(blocks) + f"\n\nassert {EXAMPLES[page]}, {page!r}\n"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p)}  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert list(tmp_path.iterdir()) == []  # the examples write nothing
+
+
+def _python_blocks(text: str) -> list[tuple[str, str]]:
+    return [(m.group(1).strip(), m.group(2)) for m in FENCE.finditer(text)
+            if m.group(1).strip() == "python"]  # fmt: skip
