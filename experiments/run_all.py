@@ -22,6 +22,7 @@ EXPERIMENTS = (
     "passive_vs_adaptive",
     "mr_damper_loops",
     "variable_stiffness",
+    "uncertainty",
 )
 
 

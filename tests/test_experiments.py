@@ -417,3 +417,54 @@ def test_passive_vs_adaptive_quick_rolls_out_instead_of_reading_the_committed_js
     assert set(run.results) >= {"none", "passive"}
     # A file inside the repository is recorded relative to its root.
     assert passive_vs_adaptive._source(_common.REPO_ROOT / "results" / "x.json") == "results/x.json"
+
+
+# ------------------------------------------------------------ uncertainty
+def test_uncertainty_float32_path_is_sb3s_predict_and_float64_differs_only_slightly():
+    from agents.control.policy import PolicyController
+    from agents.evaluation.lineup import COMMITTED_POLICIES
+    from experiments.uncertainty import Float64Policy
+
+    rng = np.random.default_rng(0)
+    for run_dir in COMMITTED_POLICIES:
+        pc = PolicyController.load(run_dir)
+        n = int(np.prod(pc.model.observation_space.shape))
+        obs = (rng.standard_normal((64, n)) * 0.5).astype(np.float32)
+        ref, _ = pc.predict(obs)
+        f32, _ = Float64Policy(pc, np.float32).predict(obs)
+        f64, _ = Float64Policy(pc).predict(obs)
+        assert f32.dtype == np.float32 and f64.dtype == np.float64
+        assert np.array_equal(f32, ref), run_dir.name  # the same arithmetic, bit for bit
+        assert np.allclose(f64, ref, rtol=0, atol=1e-5) and not np.array_equal(f64, ref)
+
+
+def test_uncertainty_state_perturbation_is_small_seeded_and_after_the_warmup():
+    from agents import registry
+    from experiments.uncertainty import Perturbed
+    from vivenv.vector import BeamTMDVecEnv
+
+    states = []
+    for seed in (3, 3, 4):
+        venv = BeamTMDVecEnv(2, seed=0, flow_speed=[1.0, 1.2], warmup=1.0)
+        obs = venv.reset()
+        before = [venv.get_state(i)["x"] for i in range(2)]
+        c = Perturbed(registry.make_controller("den-hartog"), 1e-9, seed).bind(venv)
+        c.predict(obs)
+        after = [venv.get_state(i)["x"] for i in range(2)]
+        c.predict(obs)  # once only
+        assert all(np.array_equal(a, venv.get_state(i)["x"]) for i, a in enumerate(after))
+        pairs = zip(after, before, strict=True)
+        rel = np.concatenate([(a - b)[b != 0] / b[b != 0] for a, b in pairs])
+        assert 0 < np.abs(rel).max() < 1e-8
+        states.append(np.concatenate(after))
+        venv.close()
+    assert np.array_equal(states[0], states[1]) and not np.array_equal(states[0], states[2])
+
+
+def test_uncertainty_digits_follow_the_uncertainty():
+    from experiments.uncertainty import digits, round_sig
+
+    assert digits(0.00493, 2.5e-5) == 3 and round_sig(0.0049312, 3) == 0.00493
+    assert digits(0.00493, 0.0003) == 2 and digits(0.00493, 0.004) == 1
+    assert digits(0.00493, 0.04) == 1  # never fewer than one digit
+    assert digits(1.0, 0.0) == 15 and digits(math.inf, 1e-3) == 0

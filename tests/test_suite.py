@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import yaml
 from test_agents import FAKE_TUNED
@@ -113,10 +114,79 @@ def test_suite_entries_describe_their_protocol_changes() -> None:
     assert by_name["held-out speeds"].describe().startswith("speeds=0.35,0.45")
     assert by_name["ramp 0.7:1.5"].describe() == ("ramp 0.7:1.5:22.5; n_steps=2000; skip=200; "
                                                   "episodes=4")  # fmt: skip
-    assert len(by_name) == 24 and by_name["nominal"].describe() == "nominal"
+    assert len(by_name) == 24 + len(MODEL_FORM) and by_name["nominal"].describe() == "nominal"
     # The default outputs are untracked (runs/ is git-ignored); results/ only when asked.
     assert evaluate.parse_args(["--suite", "robustness"]).out.as_posix() == (
         "runs/evaluate/robustness")
     assert evaluate.parse_args([]).out.as_posix() == "runs/evaluate/main"
     assert evaluate.parse_args(["--device", "mr"]).out.as_posix() == "runs/evaluate/mr"
     assert evaluate.parse_args(["--out", "results/main"]).out.as_posix() == "results/main"
+
+
+# ------------------------------------------------------------ model-form conditions
+MODEL_FORM = {  # name: (field, op, value) as the suite must state it
+    "A x0.5": ("delta_w", "x", 0.5), "A x2": ("delta_w", "x", 2.0),
+    "eps x0.5": ("lam", "x", 0.5), "eps x2": ("lam", "x", 2.0),
+    "C_L0 x0.75": ("c_L", "x", 0.75), "C_L0 x1.25": ("c_L", "x", 1.25),
+    "St x0.75": ("Omega_0s", "x", 0.75), "St x1.25": ("Omega_0s", "x", 1.25),
+    "C_D x0.5": ("c_D", "x", 0.5), "C_D x1.5": ("c_D", "x", 1.5),
+    "one wake oscillator": ("wake", "=", "uniform"),
+    "mid-plane stretching": ("nonlinearity", "=", "stretching"),
+}  # fmt: skip
+
+
+def test_model_form_suite_is_the_stated_conditions_in_both_suites() -> None:
+    mf = suite.entries(suite="model-form")
+    assert [e.name for e in mf] == ["nominal", *MODEL_FORM]
+    robust = {e.name: e for e in suite.robustness_suite()}
+    for e in mf[1:]:
+        assert e.condition.params == (MODEL_FORM[e.name],) and robust[e.name] == e
+    assert "model-form" in suite.SUITES
+    quick = [e for e in suite.quick_suite() if e.name in MODEL_FORM]
+    assert quick and all(e.condition.params for e in quick)
+    assert evaluate.parse_args(["--suite", "model-form"]).out.as_posix() == (
+        "runs/evaluate/model-form")
+
+
+@pytest.mark.parametrize("name", list(MODEL_FORM))
+def test_model_form_condition_builds_and_changes_exactly_its_field(name) -> None:
+    import dataclasses
+
+    from vivenv.envs.beam_tmd import BeamTMDEnv
+    from vivenv.physics.tmd import tuned_device
+
+    entry = next(e for e in suite.robustness_suite() if e.name == name)
+    field, op, value = MODEL_FORM[name]
+    design = tuned_device()
+    kwargs = {"params": design, "control": "semi-active", **suite.DESIGN.env_kwargs}
+    before = dict(kwargs)
+    env = BeamTMDEnv(**entry.condition.env_kwargs(kwargs))
+    env.reset(seed=0)
+    obs, *_ = env.step(env.action_space.sample() * 0)
+    assert np.all(np.isfinite(obs))
+    changed = {f.name for f in dataclasses.fields(design)
+               if getattr(env.params, f.name) != getattr(design, f.name)}  # fmt: skip
+    assert changed == {field}
+    want = value * getattr(design, field) if op == "x" else value
+    assert getattr(env.params, field) == want
+    assert kwargs == before and kwargs["params"] == tuned_device()  # the design untouched
+    # The suite's design (what every controller is tuned on) carries no condition.
+    assert entry.settings(suite.DESIGN).condition == entry.condition
+    assert suite.DESIGN.condition.nominal
+
+
+def test_string_plant_changes_are_checked() -> None:
+    from agents.evaluation.conditions import Condition, parse_set
+
+    assert parse_set("wake=uniform") == ("wake", "=", "uniform")
+    assert parse_set("nonlinearity = stretching") == ("nonlinearity", "=", "stretching")
+    for text, match in (("wake=x2", "wake: must be one of distributed, uniform"),
+                        ("nonlinearity=midplane", "must be one of local, stretching, none")):
+        with pytest.raises(ValueError, match=match):
+            parse_set(text)
+    for bad in (("wake", "x", 2.0), ("wake", "=", "foo"), ("k", "=", "uniform")):
+        with pytest.raises(ValueError, match="plant change"):
+            Condition(params=(bad,))
+    assert Condition(params=(("wake", "=", "uniform"),)).describe() == "wake=uniform"
+    with pytest.raises(UsageError, match="argument --set: wake: must be one of"):
+        evaluate.parse_args(["--set", "wake=twin", "--out", "/nonexistent/never"])
