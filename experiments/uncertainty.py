@@ -267,6 +267,9 @@ def main(argv: Sequence[str] | None = None) -> Run:
         for c in build(names, headline):
             print(f"{c.name} ...", flush=True)
             entries[c.name], part = measure(c, args, headline)
+            e = entries[c.name]
+            print(f"  mean {e['headline_mean_rms']:.6g}, seed std {100 * e['seed_std_rel']:.3g} %,"
+                  f" {e['digits']} digits", flush=True)  # fmt: skip
             table += part
         run.csv("uncertainty.csv", [{"controller": Path(n).name, **e}
                                     for n, e in entries.items()])  # fmt: skip
