@@ -71,18 +71,18 @@ def command_of_action(a, v_max):
 
 def action_to_command(cfg, a):
     """MR command [V] of action ``a`` (clipped to [-1, 1]; scalar or array; ``device="mr"``)."""
-    from ..physics.mr_scaling import default_scaling
+    from ..physics.mr_scaling import scaling_of
 
     a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
-    v = command_of_action(a, default_scaling().params.v_max)
+    v = command_of_action(a, scaling_of(cfg.mr_params).params.v_max)
     return float(v) if v.ndim == 0 else v
 
 
 def command_to_action(cfg, v):
     """Action giving MR command ``v`` [V] (clipped to [-1, 1]; scalar or array)."""
-    from ..physics.mr_scaling import default_scaling
+    from ..physics.mr_scaling import scaling_of
 
-    v_max = default_scaling().params.v_max
+    v_max = scaling_of(cfg.mr_params).params.v_max
     a = np.clip(2.0 * np.asarray(v, dtype=np.float64) / v_max - 1.0, -1.0, 1.0)
     return float(a) if a.ndim == 0 else a
 

@@ -258,7 +258,14 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     measured force over the device's force capacity); ``info`` adds
     ``command``, ``damper_force``, ``filtered_command`` and
     ``mean_damper_force`` (``damping`` and ``force`` are 0). Batched copies
-    are stepped row by row (not in SoA tiles).
+    are stepped row by row (not in SoA tiles). ``mr_params`` (None: the
+    published damper, Spencer et al. 1997) takes another damper: a
+    parameter file of ``vivenv damper fit`` (SI), a packaged name
+    (``"identified-bouc-wen"``, ``"identified-bouc-wen-asym"``: identified
+    on a measured record, ``docs/model.md`` 9.7) or an SI ``MRDamperParams``;
+    it is scaled to the beam as the published one is (``mr_scaling``).
+    ``mr_model`` ("bouc-wen" | "bouc-wen-asym"), if given, must be the
+    model of that damper.
 
     In fresh processes (e.g. SB3's ``SubprocVecEnv`` workers) use the id
     ``"vivenv:vivenv/BeamTMD-v0"``: gymnasium then imports vivenv, which
@@ -315,6 +322,8 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         device: str = "viscous",
         privileged: bool = False,
         stiffness_passive: bool = False,
+        mr_model: str | None = None,
+        mr_params: Any = None,
     ) -> None:
         self.privileged = _privileged.check(privileged)
         self._settings = dict(
@@ -328,6 +337,8 @@ class BeamTMDEnv(ActionMaps, gym.Env):
             self._settings["device"] = device
         if stiffness_passive is not False:  # likewise: the default settings are unchanged
             self._settings["stiffness_passive"] = stiffness_passive
+        if mr_model is not None or mr_params is not None:  # device="mr": the damper
+            self._settings.update(mr_model=mr_model, mr_params=mr_params)
         cfg = _core.make_config(params=params, flow_speed=flow_speed, **self._settings)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(

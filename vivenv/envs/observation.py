@@ -53,10 +53,10 @@ def observation_layout(cfg, asm: Assembled) -> tuple[tuple[str, ...], np.ndarray
         names.append("k_action")  # the applied spring as an action (it is state under k_rate)
         scale.append(1.0)
     if cfg.device == "mr":
-        from ..physics.mr_scaling import default_scaling
+        from ..physics.mr_scaling import scaling_of
 
         names.append("damper_force")  # measured MR force (a load cell), last
-        scale.append(default_scaling().force_capacity)
+        scale.append(scaling_of(cfg.mr_params).force_capacity)
     return tuple(names), np.array(scale, dtype=np.float64)
 
 
