@@ -14,16 +14,14 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from agents import evaluate, registry, tuning
-from agents.cli import UsageError
-from agents.controllers import (
-    Groundhook,
-    ScheduledDamping,
-    VelocityFeedback,
-    damping_to_action,
-    env_info,
-)
-from agents.rollout import EvalSettings, _Accumulator, _rows, mean_rms, rollout
+from agents import registry
+from agents.common.cli import UsageError
+from agents.control.base import damping_to_action, env_info
+from agents.control.groundhook import Groundhook, ScheduledDamping, VelocityFeedback
+from agents.evaluation import command as evaluate
+from agents.evaluation import lineup, tuners, tuning
+from agents.evaluation import report as ev_report
+from agents.evaluation.rollout import EvalSettings, _Accumulator, _rows, mean_rms, rollout
 from vivenv import SystemParams
 from vivenv.envs.beam_tmd import BeamTMDEnv
 from vivenv.physics import linear, tmd
@@ -43,6 +41,8 @@ FAKE_TUNED = {
     "groundhook-hybrid-scheduled": {"speeds": [0.8, 1.3], "angle": [70.0, 20.0]},
     "passive-kc-scheduled": {"speeds": [0.8, 1.3], "k": [15.0, 40.0], "c": [0.05, 0.05]},
     "kc-retuning": {"ratio": 0.8, "angle": 80.0, "window": 2.0},
+    "kc-resetting": {"k0": 20.0, "depth": 0.5, "c": 1.0},
+    "kc-retuning-feasible": {"ratio": 0.8, "angle": 80.0, "depth": 0.1, "gate": 0.5},
 }
 
 
@@ -306,25 +306,25 @@ def test_a_controller_forced_to_fail_reports_inf(tmp_path, capsys) -> None:
         "den-hartog": rollout(registry.make_controller("den-hartog"), failing),
     }
     info = {name: {"name": name, "law": "passive"} for name in results}
-    report = {"controllers": evaluate.summarise(results, info)}
+    report = {"controllers": ev_report.summarise(results, info)}
     bad, ok = report["controllers"]["den-hartog"], report["controllers"]["best-passive"]
     assert [r["failed"] for r in bad["rows"]] == [1, 1]
     assert all(r["rms"] == math.inf for r in bad["rows"])
     assert bad["mean_rms"] == bad["worst_rms"] == math.inf and bad["failed"] == 2
     assert bad["n_worse_than_none"] == 2 and math.isfinite(ok["mean_rms"])
-    evaluate.write_outputs(report, tmp_path)  # JSON and the plot cope with inf
+    ev_report.write_outputs(report, tmp_path)  # JSON and the plot cope with inf
     saved = json.loads((tmp_path / "results.json").read_text())["controllers"]
     assert saved["den-hartog"]["mean_rms"] == math.inf
-    evaluate.print_table(report)
+    ev_report.print_table(report)
     line = next(x for x in capsys.readouterr().out.splitlines() if "den-hartog" in x)
     assert "inf" in line and "2/2" in line
 
 
 # ------------------------------------------------------------------ tuning
 def test_search_finds_a_scalar_minimum() -> None:
-    x, f = tuning._search(lambda c: (math.log(c) - math.log(3.0)) ** 2, *tuning.LOG_C_RANGE)
+    x, f = tuners._search(lambda c: (math.log(c) - math.log(3.0)) ** 2, *tuners.LOG_C_RANGE)
     assert x == pytest.approx(3.0, rel=0.03) and f < 1e-3
-    x, _ = tuning._search(lambda a: abs(a - 55.0), *tuning.HYBRID_ANGLE_RANGE, log_scale=False)
+    x, _ = tuners._search(lambda a: abs(a - 55.0), *tuners.HYBRID_ANGLE_RANGE, log_scale=False)
     assert x == pytest.approx(55.0, abs=0.1)
 
 
@@ -353,14 +353,14 @@ def test_physics_fingerprint_follows_the_dynamics_only(monkeypatch) -> None:
     h = tuning.physics_fingerprint()
     assert h == tuning.cache_key(TINY)["physics_fingerprint"]
     # the same bits in a fresh process (no state leaks into the fingerprint)
-    code = "from agents import tuning; print(tuning.physics_fingerprint())"
+    code = "from agents.evaluation import tuning; print(tuning.physics_fingerprint())"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=Path(__file__).parents[1])  # fmt: skip
     assert out.stdout.strip() == h
     # a change of the dynamics (here: the reset draws) changes it
-    from vivenv.envs import config
+    from vivenv.envs import reset  # where the draws read it since the envs split
 
-    monkeypatch.setattr(config, "WAKE_AMPLITUDE_RANGE", (0.05, 0.16))
+    monkeypatch.setattr(reset, "WAKE_AMPLITUDE_RANGE", (0.05, 0.16))
     tuning.physics_fingerprint.cache_clear()
     try:
         assert tuning.physics_fingerprint() != h
@@ -388,13 +388,14 @@ def test_a_physics_change_retunes(tmp_path, monkeypatch) -> None:
 def test_committed_tuning_cache_matches_the_default_evaluation() -> None:
     # A clean checkout must not spend minutes re-tuning: the committed cache holds
     # the default evaluation of the current physics. Fails after a physics change
-    # until `python -m agents.evaluate --tuning-cache agents/tuned_baselines.json` has
+    # until `python -m agents.evaluate --tuning-cache agents/evaluation/tuned_baselines.json` has
     # rewritten it (without that option new entries go to the user's cache).
     entries = json.loads(tuning.DEFAULT_CACHE.read_text())["entries"]
     key = tuning.cache_key(EvalSettings())
     entry = next((e for e in entries if e["key"] == key), None)
-    assert entry is not None, ("agents/tuned_baselines.json is stale: run python -m "
-                               "agents.evaluate --tuning-cache agents/tuned_baselines.json")
+    assert entry is not None, ("agents/evaluation/tuned_baselines.json is stale: run python -m "
+                               "agents.evaluate --tuning-cache "
+                               "agents/evaluation/tuned_baselines.json")
     assert set(tuning.TUNERS) <= set(entry["values"])
 
 
@@ -443,7 +444,7 @@ def test_evaluate_two_speed_grid(tmp_path, monkeypatch, capsys) -> None:
 
 # ---------------------------------------------------------------- training
 def test_config_loading_and_overrides(tmp_path) -> None:
-    from agents import train
+    from agents.training import command as train
 
     cfg = train.load_config("ppo", "vivenv/BeamTMD-v0")
     assert cfg["policy_kwargs"]["activation_fn"] == "tanh" and "hyperparams" in cfg
@@ -460,7 +461,9 @@ def test_config_loading_and_overrides(tmp_path) -> None:
 
 
 def test_tiny_training_run_saves_reloads_and_evaluates(tmp_path) -> None:
-    from agents import policy, rundir, train
+    from agents.control import policy
+    from agents.training import command as train
+    from agents.training import rundir
 
     argv = ["--algo", "ppo", "--seed", "3", "--total-timesteps", "256", "--n-envs", "2",
             "-p", "n_steps=64", "batch_size=64", "n_epochs=1", "-s", "max_episode_steps=100",
@@ -499,8 +502,8 @@ def test_tiny_training_run_saves_reloads_and_evaluates(tmp_path) -> None:
 
 
 def test_training_is_seeded(tmp_path) -> None:
-    from agents import train
-    from agents.policy import PolicyController
+    from agents.control.policy import PolicyController
+    from agents.training import command as train
 
     def run(name: str) -> np.ndarray:
         argv = ["--seed", "5", "--total-timesteps", "128", "--n-envs", "2", "-p", "n_steps=64",
@@ -515,7 +518,7 @@ def test_training_is_seeded(tmp_path) -> None:
 
 
 def test_seeds_trains_one_run_per_seed(tmp_path) -> None:
-    from agents import train
+    from agents.training import command as train
 
     argv = ["--seeds", "3", "4", "--total-timesteps", "64", "--n-envs", "2", "-p", "n_steps=32",
             "batch_size=32", "n_epochs=1", "-s", "max_episode_steps=20",
@@ -540,9 +543,10 @@ def test_seeds_trains_one_run_per_seed(tmp_path) -> None:
 
 
 def test_from_run_applies_overrides_and_rejects_what_the_run_fixes() -> None:
-    from agents import policy, train
+    from agents.control import policy
+    from agents.training import command as train
 
-    run = Path(evaluate.DEFAULT_POLICY)
+    run = Path(lineup.DEFAULT_POLICY)
     base = policy.read_config(run)
     args = train.parse_args(["--from-run", str(run), "--seed", "7", "--total-timesteps", "1000",
                              "-p", "gamma=0.95", "-s", "env_kwargs.params.k=11.0",
@@ -566,9 +570,10 @@ def test_from_run_applies_overrides_and_rejects_what_the_run_fixes() -> None:
 
 
 def test_committed_policy_metadata_reproduces_its_config() -> None:
-    from agents import policy, train
+    from agents.control import policy
+    from agents.training import command as train
 
-    run = Path(evaluate.DEFAULT_POLICY)
+    run = Path(lineup.DEFAULT_POLICY)
     command = (run / "command.txt").read_text().strip()
     argv = shlex.split(command)
     assert argv[:3] == ["python", "-m", "agents.train"] and "/" not in " ".join(argv[3:])
@@ -581,10 +586,10 @@ def test_committed_policy_metadata_reproduces_its_config() -> None:
 
 
 def test_policy_bind_checks_the_env_against_the_run() -> None:
-    from agents.policy import PolicyController
+    from agents.control.policy import PolicyController
     from vivenv.vector import BeamTMDVecEnv
 
-    ctrl = PolicyController.load(evaluate.DEFAULT_POLICY)
+    ctrl = PolicyController.load(lineup.DEFAULT_POLICY)
     assert ctrl.bind(BeamTMDEnv(params=DEVICE)) is ctrl
     assert ctrl.bind(BeamTMDVecEnv(2, params=DEVICE)) is ctrl
     for kwargs, match in (({"control": "active"}, "control: env has 'active', the run was "
@@ -601,7 +606,7 @@ def test_policy_bind_checks_the_env_against_the_run() -> None:
 
 
 def test_force_moves_a_previous_run_aside_and_deletes_nothing(tmp_path) -> None:
-    from agents import rundir
+    from agents.training import rundir
 
     run = tmp_path / "run"
     (run / "best").mkdir(parents=True)

@@ -1,0 +1,270 @@
+"""Trained policies: algorithm names, run-directory layout and loading.
+
+A run directory holds::
+
+    model.zip          the SB3 model (final, or the best one when copied)
+    vecnormalize.pkl   the VecNormalize statistics it was trained with
+    config.yaml        the resolved configuration (``agents.train``), with the
+                       environment it implies (``env_spec``)
+    command.txt        the command that reproduces it, run from the repository root
+    seed.txt           the seed
+    versions.json      git commit and package versions it was trained with
+    checkpoints/       the last checkpoint of the training (``agents.training.checkpoint``),
+                       which ``python -m agents.train --resume`` continues from
+
+``model.zip`` is written last: a run directory without it is unfinished.
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from vivenv import SystemParams
+
+MODEL_FILE = "model.zip"
+BEST_MODEL_FILE = "best_model.zip"
+VECNORM_FILE = "vecnormalize.pkl"
+CONFIG_FILE = "config.yaml"
+COMMAND_FILE = "command.txt"
+SEED_FILE = "seed.txt"
+VERSIONS_FILE = "versions.json"
+#: Config entry recording the environment a policy acts on (``env_spec``).
+ENV_SPEC_KEY = "env_spec"
+
+
+def algorithms() -> dict[str, type]:
+    """Algorithm name -> SB3 class (an explicit map: config strings are never evaluated)."""
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"ppo": PPO, "sac": SAC, "td3": TD3}
+
+
+def activation(name: str) -> type:
+    """Activation-function name -> torch class."""
+    from torch import nn
+
+    table = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
+    if name not in table:
+        raise ValueError(f"unknown activation_fn {name!r}; choose one of {sorted(table)}")
+    return table[name]
+
+
+def env_kwargs_from_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """``BeamTMDEnv`` keyword arguments of a resolved config (``params`` as SystemParams).
+
+    The env id's registered settings come first (``vivenv/BeamTMD-v1``'s damper
+    range), as ``gym.make`` applies them; the config's ``env_kwargs`` override.
+    """
+    import gymnasium as gym
+
+    import vivenv  # noqa: F401  (registers the ids)
+
+    registered = {}
+    if cfg.get("env_id") in gym.registry:
+        registered = dict(gym.registry[cfg["env_id"]].kwargs or {})
+    kwargs = {**registered, **(cfg.get("env_kwargs") or {})}
+    if isinstance(kwargs.get("params"), dict):
+        kwargs["params"] = SystemParams(**kwargs["params"])
+    return kwargs
+
+
+#: What a variable-stiffness policy also relies on (``control="semi-active-kc"``).
+KC_SPEC = ("k_min", "k_max", "stiffness_map", "k_rate")
+
+
+def env_spec(env: Any) -> dict[str, Any]:
+    """What a policy relies on in ``env`` (a ``BeamTMDEnv`` or an SB3 ``VecEnv``).
+
+    Observation names (their order and meaning), control mode, control
+    interval and action ranges: a policy trained on one of these is wrong on
+    another even if the observation shape agrees.
+    """
+    from .base import env_info
+
+    info = env_info(env)
+    spec = {
+        "obs_names": list(info.obs_names),
+        "control": info.control,
+        "control_dt": info.control_dt,
+        "c_min": info.c_min,
+        "c_max": info.c_max,
+        "damping_map": info.config.damping_map,
+        "F_max": info.F_max,
+    }
+    if info.control == "semi-active-kc":
+        spec.update({k: getattr(info.config, k) for k in KC_SPEC})
+    return spec
+
+
+def env_spec_from_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The ``env_spec`` of a run: recorded in its config, else derived from ``env_kwargs``.
+
+    Runs older than the ``env_spec`` entry get it from today's environment
+    defaults, which is right as long as those did not change since training.
+    """
+    if cfg.get(ENV_SPEC_KEY):
+        return dict(cfg[ENV_SPEC_KEY])
+    from vivenv.envs.beam_tmd import BeamTMDEnv
+
+    drop = {"warmup", "flow_speed", "render_mode"}
+    kwargs = {k: v for k, v in env_kwargs_from_config(cfg).items() if k not in drop}
+    env = BeamTMDEnv(**kwargs)
+    try:
+        return env_spec(env)
+    finally:
+        env.close()
+
+
+def spec_mismatches(expected: dict[str, Any], actual: dict[str, Any]) -> list[str]:
+    """Human-readable differences between two ``env_spec`` (empty if they agree).
+
+    The damping range counts only for semi-active control, the force bound
+    only for active control.
+    """
+    kc = expected["control"] == "semi-active-kc"
+    ranges = ("c_min", "c_max") if expected["control"] == "semi-active" or kc else ("F_max",)
+    if kc:
+        ranges += ("damping_map", *KC_SPEC)
+    if expected["control"] == "semi-active":
+        # runs recorded before the log map existed trained on the linear one
+        expected = {"damping_map": "linear", **expected}
+        ranges += ("damping_map",)
+    keys = ("obs_names", "control", "control_dt", *ranges)
+    return [f"{k}: env has {actual[k]!r}, the run was trained with {expected[k]!r}"
+            for k in keys if not _same(actual[k], expected[k])]  # fmt: skip
+
+
+def _same(a: Any, b: Any) -> bool:
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        return math.isclose(a, b, rel_tol=1e-9)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return list(a) == list(b)  # YAML gives lists where the env has tuples
+    return a == b
+
+
+def read_config(run_dir: Path | str) -> dict[str, Any]:
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise ValueError(f"run directory {str(run_dir)!r} has no {CONFIG_FILE}")
+    try:
+        cfg = yaml.safe_load(path.read_text())
+    except (yaml.YAMLError, OSError, UnicodeDecodeError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"{path} is not a readable YAML file: {first}") from None
+    if not isinstance(cfg, dict):
+        raise ValueError(f"{path} must hold a mapping, got {type(cfg).__name__}")
+    return cfg
+
+
+class PolicyController:
+    """A trained SB3 policy with its observation normalisation.
+
+    Parameters
+    ----------
+    model
+        The SB3 model (``predict`` on normalised observations).
+    vecnorm
+        The unpickled ``VecNormalize`` (only its statistics are used), or None.
+    env_kwargs : dict
+        Environment overrides from the run's config (the device it was trained on).
+    name : str
+    env_spec : dict, optional
+        The environment the policy was trained on (``env_spec``); ``bind``
+        rejects an environment that differs. None checks only the shape.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        vecnorm: Any,
+        env_kwargs: dict[str, Any],
+        name: str,
+        env_spec: dict[str, Any] | None = None,
+        n_stack: int = 1,
+    ) -> None:
+        self.model, self.vecnorm, self.name = model, vecnorm, name
+        self.env_spec = env_spec
+        #: Observations stacked as SB3's ``VecFrameStack`` (config ``frame_stack``):
+        #: zeros before the episode's first, the newest last; restarted by ``bind``.
+        self.n_stack = int(n_stack)
+        self._stack: np.ndarray | None = None
+        # Evaluation decides warm-up and flow speeds; keep only the device and sensors.
+        drop = {"warmup", "flow_speed", "render_mode"}
+        self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in drop}
+
+    @classmethod
+    def load(cls, run_dir: Path | str, name: str | None = None) -> PolicyController:
+        """Load ``model.zip``, ``vecnormalize.pkl`` and ``config.yaml`` from ``run_dir``."""
+        run_dir = Path(run_dir)
+        # The best model saved during training sits in <run>/best/ without a config.
+        cfg_dir = run_dir if (run_dir / CONFIG_FILE).is_file() else run_dir.parent
+        cfg = read_config(cfg_dir if (cfg_dir / CONFIG_FILE).is_file() else run_dir)
+        algo = cfg.get("algo")
+        table = algorithms()
+        if algo not in table:
+            raise ValueError(f"run config algo must be one of {sorted(table)}, got {algo!r}")
+        files = [run_dir / f for f in (MODEL_FILE, BEST_MODEL_FILE) if (run_dir / f).is_file()]
+        if not files:
+            raise ValueError(f"run directory {str(run_dir)!r} has no {MODEL_FILE}")
+        model = table[algo].load(files[0], device="cpu")
+        vecnorm = None
+        if (run_dir / VECNORM_FILE).is_file():
+            with open(run_dir / VECNORM_FILE, "rb") as fh:
+                vecnorm = pickle.load(fh)
+        default_name = run_dir.name if cfg_dir == run_dir else f"{cfg_dir.name}/{run_dir.name}"
+        return cls(model, vecnorm, env_kwargs_from_config(cfg), name or default_name,
+                   env_spec_from_config(cfg), int(cfg.get("frame_stack") or 1))  # fmt: skip
+
+    def bind(self, env: Any) -> PolicyController:
+        """Check that ``env`` is the environment the policy was trained on; returns ``self``.
+
+        Raises ValueError naming the mismatch: observation count, names,
+        control mode, control interval or action range (``c`` or ``F``).
+        """
+        self._stack = None  # a new rollout: the history starts afresh
+        n_env = int(np.prod(env.observation_space.shape)) * self.n_stack
+        n_model = int(np.prod(self.model.observation_space.shape))
+        if n_env != n_model:
+            raise ValueError(
+                f"{self.name}: policy expects {n_model} observations, the env gives {n_env}"
+            )
+        if self.env_spec is not None:
+            problems = spec_mismatches(self.env_spec, env_spec(env))
+            if problems:
+                raise ValueError(f"{self.name}: env does not match the run: " + "; ".join(problems))
+        return self
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float32)
+        if self.n_stack > 1:
+            obs = self._stacked(obs, episode_start)
+        if self.vecnorm is not None and self.vecnorm.norm_obs:
+            obs = self.vecnorm.normalize_obs(obs)
+        return self.model.predict(obs, state, episode_start, deterministic)
+
+    def _stacked(self, obs: np.ndarray, episode_start: np.ndarray | None) -> np.ndarray:
+        """``VecFrameStack``'s arithmetic: shift out the oldest frame, put ``obs`` last."""
+        obs2 = obs.reshape(-1, obs.shape[-1])
+        n, d = obs2.shape
+        if self._stack is None or self._stack.shape != (n, d * self.n_stack):
+            self._stack = np.zeros((n, d * self.n_stack), dtype=np.float32)
+        elif episode_start is not None:
+            self._stack[np.asarray(episode_start, bool).reshape(n)] = 0.0
+        self._stack = np.roll(self._stack, -d, axis=1)
+        self._stack[:, -d:] = obs2
+        return self._stack.copy().reshape(*obs.shape[:-1], d * self.n_stack)
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "law": "trained policy", "algo": type(self.model).__name__}
