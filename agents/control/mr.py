@@ -38,7 +38,8 @@ dashpot). The laws:
 
 At ``f = 0`` the clipped laws switch on if a force is wanted (``f_c v_rel >
 0``), as ``agents.control.lqg`` does. ``f_cap`` is the scaling's force capacity
-(``mr_scaling.default_scaling().force_capacity``, 0.568).
+of the env's damper, read when a law binds (``mr_scaling.scaling_of`` of the
+env's ``mr_params``; 0.568 for the published damper, 0.569 for the identified).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ import numpy as np
 
 from vivenv import SystemParams
 from vivenv.envs.config import command_to_action
-from vivenv.physics.mr_scaling import default_scaling
+from vivenv.physics.mr_scaling import default_scaling, scaling_of
 from vivenv.physics.statespace import SENSORS
 
 from .base import Controller
@@ -68,6 +69,9 @@ def _check_mr(controller: Controller) -> None:
     if controller.info.config.device != "mr":
         raise ValueError(f"{controller.name} needs device='mr', the env has "
                          f"device={controller.info.config.device!r}")  # fmt: skip
+    # the damper of the env it drives (an identified one, ``mr_params``): its range and capacity
+    scaling = scaling_of(controller.info.config.mr_params)
+    controller.v_max, controller.f_cap = scaling.params.v_max, scaling.force_capacity
 
 
 class MRLaw(Controller):

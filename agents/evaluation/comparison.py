@@ -26,7 +26,7 @@ from ..common.cli import UsageError, one_line
 from ..control.policy import CONFIG_FILE, MODEL_FILE, PolicyController, read_config
 from ..references.planning import plant_only
 from ..registry import make_controller
-from .conditions import Condition
+from .conditions import MR_PARAMS, Condition
 from .lineup import wanted
 from .report import control_class, summarise
 from .rollout import EvalSettings, rollout
@@ -205,13 +205,23 @@ def run_all(
 
 def settings_of(args: Any) -> EvalSettings:
     """The evaluation settings of the command's arguments (``EvaluateArgs``); UsageError."""
+    damper = [v for n, _, v in args.sets if n == MR_PARAMS]
+    plant = tuple(s for s in args.sets if s[0] != MR_PARAMS)
+    if damper and getattr(args, "device", "viscous") != "mr":
+        raise UsageError(f"argument --set: {MR_PARAMS} needs --device mr")
+    if len(damper) > 1:
+        raise UsageError(f"argument --set: {MR_PARAMS} given {len(damper)} times")
     try:
-        cond = Condition(params=tuple(args.sets), noise=args.noise, lag=args.lag,
+        if damper:  # a bad file fails here, in one line, before any work
+            from vivenv.physics.mr_params import resolve_params
+
+            resolve_params(damper[0])
+        cond = Condition(params=plant, noise=args.noise, lag=args.lag,
                          ramp=args.ramp, turbulence=args.turbulence,
                          turbulence_time=args.turbulence_time)  # fmt: skip
         return EvalSettings(speeds=tuple(args.speeds), episodes=args.episodes, seed=args.seed,
                             warmup=args.warmup, n_steps=args.n_steps, skip=args.skip,
                             env_kwargs=dict(DAMPERS[args.damper or "v0"]),
-                            condition=cond)  # fmt: skip
+                            condition=cond, mr_params=damper[0] if damper else None)  # fmt: skip
     except ValueError as err:
         raise UsageError(one_line(err)) from None

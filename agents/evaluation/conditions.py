@@ -61,6 +61,8 @@ NUMERIC_FIELDS = ("mu", "r", "c_L", "c_D", "Omega_0s", "lam", "delta_w", "beta",
 #: Model-form options a condition may set (``=`` only), with their allowed values.
 OPTION_FIELDS = {"wake": WAKE_MODELS, "nonlinearity": NONLINEARITIES}
 PLANT_FIELDS = (*NUMERIC_FIELDS, *OPTION_FIELDS)
+#: ``--set mr_params=FILE``: the MR damper (``EvalSettings.mr_params``), not a plant change.
+MR_PARAMS = "mr_params"
 OPS = ("=", "x")
 
 
@@ -179,6 +181,10 @@ def parse_set(text: str) -> tuple[str, str, float | str]:
     """
     name, sep, value = text.partition("=")
     name, value = name.strip(), value.strip()
+    if sep and name == MR_PARAMS:  # the MR damper: checked by settings_of, not a plant change
+        if not value:
+            raise ValueError(f"{MR_PARAMS}: needs a parameter file or a packaged name")
+        return name, "=", value
     if not sep or name not in PLANT_FIELDS:
         raise ValueError(f"expected NAME=VALUE or NAME=xFACTOR with NAME one of "
                          f"{', '.join(PLANT_FIELDS)}, got {text!r}")  # fmt: skip

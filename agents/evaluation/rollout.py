@@ -51,6 +51,11 @@ class EvalSettings:
         How the evaluated system differs from the design (``agents.evaluation.conditions``);
         nominal by default. With a ramp, every episode starts at its ``lo``
         and ``speeds`` is ignored (one row).
+    mr_params : str or None
+        The MR damper of the ``device="mr"`` controllers, for design (tuning)
+        and evaluation alike: a parameter file of ``vivenv damper fit`` or a
+        packaged name (``vivenv.physics.mr_params.PACKAGED``); None: the
+        published damper. Not a mismatch condition: the laws are tuned on it.
     """
 
     speeds: tuple[float, ...] = DEFAULT_SPEEDS
@@ -61,6 +66,7 @@ class EvalSettings:
     skip: int = 400
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     condition: Condition = field(default_factory=Condition)
+    mr_params: str | None = None
 
     def __post_init__(self) -> None:
         if not self.speeds:
@@ -83,10 +89,21 @@ class EvalSettings:
         """JSON-friendly form; a nominal condition is left out (the tuning cache's key)."""
         out = asdict(self)
         out["speeds"] = list(self.speeds)
-        del out["condition"]
+        del out["condition"], out["mr_params"]
         if not self.condition.nominal:
             out["condition"] = self.condition.to_dict()
+        if self.mr_params is not None:  # the damper itself, not how its file is named
+            from vivenv.physics.mr_params import params_to_dict, resolve_params
+
+            damper = resolve_params(self.mr_params)
+            out["mr_damper"] = {"model": damper.model, **params_to_dict(damper)}
         return out
+
+    def device_kwargs(self, controller_kwargs: dict[str, Any]) -> dict[str, Any]:
+        """``mr_params`` for a ``device="mr"`` controller's env (nothing otherwise)."""
+        if self.mr_params is None or controller_kwargs.get("device") != "mr":
+            return {}
+        return {"mr_params": self.mr_params}
 
 
 @dataclass
@@ -199,7 +216,8 @@ def rollout(
 
     cond = settings.condition
     speeds = np.repeat(np.asarray(settings.grid, float), settings.episodes)
-    kwargs = cond.env_kwargs({**settings.env_kwargs, **controller.env_kwargs})
+    kwargs = cond.env_kwargs({**settings.env_kwargs, **controller.env_kwargs,
+                              **settings.device_kwargs(controller.env_kwargs)})  # fmt: skip
     kwargs["warmup"] = settings.warmup
     # One step more than is played, so the last step does not truncate: the vector
     # env would auto-reset every copy into a new warm-up, thrown away.

@@ -28,7 +28,8 @@ from scipy.optimize import minimize, minimize_scalar
 from vivenv import SimulationDiverged, SystemParams
 from vivenv.envs.config import V1_KWARGS
 from vivenv.envs.stiffness import K_MAX, K_MIN
-from vivenv.physics.mr_scaling import default_scaling
+from vivenv.physics.mr_params import resolve_params
+from vivenv.physics.mr_scaling import scaling_of
 
 from ..control.base import passive
 from ..control.groundhook import Groundhook, ScheduledDamping, ScheduledGroundhook, VelocityFeedback
@@ -289,7 +290,7 @@ def retuning_kc_feasible(dev: SystemParams, s: Any, done: dict[str, Any]) -> dic
 
 # ---------------------------------------------------------------- MR damper
 def mr_constant(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) -> dict[str, Any]:
-    v_max = default_scaling().params.v_max
+    v_max = scaling_of(resolve_params(s.mr_params)).params.v_max
     v, val = _search(lambda v: _score(ConstantCommand("p", dev, v), s), 0.0, v_max,
                      log_scale=False)  # fmt: skip
     return {"v": v, "mean_rms": val}
