@@ -80,7 +80,8 @@ def run_fit(rec_file: Path, out: Path, model: str, delays: str, window: str, arg
     """``vivenv damper fit`` (the command line itself, as a user runs it)."""
     from vivenv.cli import main as cli
 
-    argv = ["damper", "fit", str(rec_file), "--out", str(out), "--model", model,
+    # relative paths: the command recorded in the file names no folder of this machine
+    argv = ["damper", "fit", _relative(rec_file), "--out", _relative(out), "--model", model,
             "--window", window, "--skip", repr(args.skip), "--max-evals", str(args.max_evals),
             "--tol", repr(args.tol)]  # fmt: skip
     if delays == "fitted":
@@ -88,6 +89,10 @@ def run_fit(rec_file: Path, out: Path, model: str, delays: str, window: str, arg
     code = cli(argv)
     if code != 0:
         raise RuntimeError(f"vivenv {' '.join(argv)} exited {code}")
+
+
+def _relative(path: Path) -> str:
+    return os.path.relpath(path, Path.cwd())
 
 
 def scores(rec: R.Record, params: MRDamperParams, fit: dict[str, Any], split_t: float,
@@ -123,10 +128,11 @@ def plot(run: Run, rec: R.Record, best: tuple, published: np.ndarray, split_t: f
     """Gallery figure: held-out window, loops, and the NRMSE table as bars."""
     (model, delays), force, moved = best
     plt = pyplot()
-    fig = plt.figure(figsize=(12, 9), layout="constrained")
+    fig = plt.figure(figsize=(12, 10), layout="constrained")
+    grid = fig.add_gridspec(3, 3, height_ratios=(1.0, 1.1, 0.8))
     t0 = split_t + 0.25 * (moved.t[-1] - split_t)
     w = (moved.t >= t0) & (moved.t <= t0 + 0.5)
-    ax = fig.add_subplot(3, 1, 1)
+    ax = fig.add_subplot(grid[0, :])
     ax.plot(moved.t[w], moved.f[w], "k", lw=1.1, label="measured")
     ax.plot(moved.t[w], published[w], lw=0.9, label="published (Spencer et al. 1997)")
     ax.plot(moved.t[w], force[w], lw=0.9, label=f"identified {model}, delays {delays}")
@@ -135,20 +141,21 @@ def plot(run: Run, rec: R.Record, best: tuple, published: np.ndarray, split_t: f
     w2 = (moved.t >= t0) & (moved.t <= t0 + 2.0)
     for k, (arr, label) in enumerate(((moved.x * 100, "displacement [cm]"),
                                       (moved.xd * 100, "velocity [cm/s]"))):  # fmt: skip
-        a = fig.add_subplot(3, 3, 4 + k)
-        a.plot(arr[w2], moved.f[w2], ".", ms=0.8, color="k", label="measured")
-        a.plot(arr[w2], force[w2], ".", ms=0.8, color="C1", label="identified")
+        a = fig.add_subplot(grid[1, k])
+        a.plot(arr[w2], moved.f[w2], ".", ms=0.6, color="k", label="measured")
+        a.plot(arr[w2], force[w2], ".", ms=0.6, color="C1", label="identified")
         a.set(xlabel=label, ylabel="force [N]", title=f"loops, {t0:.1f}-{t0 + 2:.1f} s")
-    bars = fig.add_subplot(3, 3, 6)
-    labels = [f"{r['model']}\n{r['source']}, delays {r['delays']}" for r in rows]
+        a.legend(fontsize=7, markerscale=8, loc="upper left")
+    bars = fig.add_subplot(grid[1, 2])
+    labels = [f"{r['model']}, {r['source']}\ndelays {r['delays']}" for r in rows]
     y = np.arange(len(rows))
     bars.barh(y - 0.2, [r["nrmse_fitted"] for r in rows], 0.4, label="fitted part")
     bars.barh(y + 0.2, [r["nrmse_heldout"] for r in rows], 0.4, label="held-out part")
-    bars.set_yticks(y, labels, fontsize=6)
+    bars.set_yticks(y, labels, fontsize=7)
     bars.invert_yaxis()
-    bars.set(xlabel="NRMSE")
+    bars.set(xlabel="NRMSE (RMS error / RMS force)")
     bars.legend(fontsize=7)
-    ax3 = fig.add_subplot(3, 1, 3)
+    ax3 = fig.add_subplot(grid[2, :])
     err_p, err_b = published - moved.f, force - moved.f
     ax3.plot(moved.t[w], err_p[w], lw=0.8, label="published - measured")
     ax3.plot(moved.t[w], err_b[w], lw=0.8, label="identified - measured")

@@ -21,6 +21,7 @@ EXPERIMENTS = (
     "convergence",
     "passive_vs_adaptive",
     "mr_damper_loops",
+    "mr_replay",
     "variable_stiffness",
     "uncertainty",
 )
