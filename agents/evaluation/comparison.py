@@ -167,8 +167,8 @@ def run_all(
     needs = [s.name for s in table if s.needs_tuning and s.device == "viscous"]
     needs_mr = [s.name for s in table if s.needs_tuning and s.device == "mr"]
     design = design if design is not None else replace(settings, condition=Condition())
-    if tuned is None:
-        tuned = load_or_optimise(design, cache=cache) if needs else {}
+    if tuned is None:  # the viscous laws know no MR damper: their key is the published one's
+        tuned = load_or_optimise(replace(design, mr_params=None), cache=cache) if needs else {}
         if needs_mr:  # the MR laws' constants: entries of their own (agents.evaluation.tuning)
             tuned = {**tuned, **load_or_optimise(design, cache=cache, device="mr")}
     controllers = [ready[n] if ready[n] is not None else make_controller(n, tuned)
