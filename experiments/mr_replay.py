@@ -177,11 +177,9 @@ def main(argv: Sequence[str] | None = None) -> Run:
         pub, f_pub, moved = scores(rec, SPENCER_1997, {}, split_t, args.skip)
         rows.append({"model": "bouc-wen", "source": "published", "delays": "none", **pub,
                      "fit_seconds": 0.0, "nfev": 0})  # fmt: skip
-        (run.out / "params").mkdir(exist_ok=True)
         for model in args.models:
             for delays in args.delays:
-                out = run.out / "params" / f"{model}_{delays}.json"
-                run.files.append(f"params/{out.name}")
+                out = run.path(f"params_{model}_{delays}.json")
                 run_fit(rec_file, out, model, delays, window, args)
                 params, fit = read_params(out)
                 row, force, moved = scores(rec, params, fit, split_t, args.skip)
