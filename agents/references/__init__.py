@@ -18,3 +18,6 @@ for _kind in ("optimal", "mpc"):
     register(ControllerSpec(_kind, "agents.references.optimal:build", {"kind": _kind},
                             needs_tuning=True, constants_of=WARM_START_LAW, reference=True))
 del _kind
+# Deployable in principle (the model, an estimate of the state): not a reference.
+register(ControllerSpec("mpc-observer", "agents.references.mpc_observer:build",
+                        needs_tuning=True, constants_of=WARM_START_LAW))
