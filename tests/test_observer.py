@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -100,6 +101,27 @@ def test_never_reads_the_true_state_and_acts(tuned: dict) -> None:
         assert a.shape == (2, 1) and np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1)
         obs, _, _, _ = env.step(a)
     assert c.t == 11 and len(c.step_times) == 12
+    env.close()
+
+
+def test_plans_on_the_design_model_not_the_plant(tuned: dict) -> None:
+    """Under a plant change the filter's and planner's model is the design's (a deployed one)."""
+    law = registry.make_controller(WARM_START_LAW, tuned)
+    c = MPCObserver(law, MPCSettings(horizon=2, tail=2, samples=3), FilterSettings(members=4),
+                    settle=1)  # fmt: skip
+    design = c.env_kwargs["params"]
+    plant = replace(design, k=0.8 * design.k, wake="uniform")
+    env = BeamTMDVecEnv(
+        1, seed=0, flow_speed=[1.0], warmup=1.0, **{**c.env_kwargs, "params": plant}
+    )
+    c.bind(NoTruth(env))
+    obs = env.reset()
+    for _ in range(3):
+        a, _ = c.predict(obs)
+        obs, _, _, _ = env.step(a)
+    for model in (c.filter.models.env, c.planner.env):
+        assert model.get_attr("config", [0])[0].params == design
+    assert c.filter.n_wake == design.n_wake and np.all(np.isfinite(a))
     env.close()
 
 

@@ -5,8 +5,8 @@ the same settings) plans from the ensemble Kalman filter's estimate
 (``agents.references.estimator``) instead of the true state: the filter sees
 only the sensors, the applied damping and the measured flow speed, and
 starts without knowledge of the wake's phase. It needs the model (a copy of
-the env's configuration), never the true state: it never calls
-``get_state`` of the env it acts on, so it is a controller like any other
+the env's configuration with the design plant, ``DesignModel``), never the
+true state: it never calls ``get_state`` of the env it acts on, so it is a controller like any other
 (``reference = False``: it gets an optimality gap and takes every evaluation
 condition; sensor noise, lag or a varying flow then degrade its model).
 
@@ -18,6 +18,7 @@ steps, while the filter converges, the law acts.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -31,6 +32,25 @@ from . import WARM_START_LAW
 from .base import _check_int
 from .estimator import EnsembleFilter, FilterSettings
 from .mpc import MPCSettings, mpc_step
+
+
+class DesignModel:
+    """The evaluated env as the controller's model sees it: its configuration with the
+    design plant (the controller's own ``params``) in place of the true one.
+
+    Under a plant change (``--set``) or a model-form condition the evaluated
+    env differs from the design; a deployed observer only has the design
+    model. Only ``get_attr`` (what ``Planner`` and the filter read) is served.
+    """
+
+    def __init__(self, env: Any, params: Any) -> None:
+        self.env, self.params = env, params
+
+    def get_attr(self, name: str, indices: Any = None) -> list[Any]:
+        values = self.env.get_attr(name, indices)
+        if name == "config":
+            return [dataclasses.replace(v, params=self.params) for v in values]
+        return values
 
 
 @dataclass(frozen=True)
@@ -78,7 +98,7 @@ class MPCObserver(Controller):
     def bind(self, env: Any) -> MPCObserver:
         super().bind(env)
         self.law.bind(env)
-        self.venv = env
+        self.venv = DesignModel(env, self.env_kwargs["params"])  # the model, never the plant
         self._close()
         return self
 
