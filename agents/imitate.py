@@ -47,9 +47,39 @@ def parser() -> OneLineParser:
     p.add_argument("--epochs", type=int_type(1), default=d.epochs)
     p.add_argument("--batch-size", type=int_type(1), default=d.batch_size)
     p.add_argument("--learning-rate", type=float_type(1e-12), default=d.learning_rate)
+    p.add_argument("--config", default=None,
+                   help="YAML mapping of these options (underscores), below the command line; "
+                        "e.g. agents/configs/dagger-mpc.yaml")  # fmt: skip
     p.add_argument("--force", action="store_true", help="move a non-empty --out aside")
     p.add_argument("--debug", action="store_true", help="tracebacks on errors")
     return p
+
+
+def parse(argv: list[str]) -> Any:
+    """The arguments, with the ``--config`` file's entries as the defaults."""
+    p = parser()
+    first = p.parse_args(argv)
+    if first.config is None:
+        return first
+    import yaml
+
+    try:
+        entries = yaml.safe_load(Path(first.config).read_text())
+    except (OSError, yaml.YAMLError, UnicodeDecodeError) as err:
+        raise UsageError(f"argument --config: cannot read {first.config!r}: "
+                         f"{str(err).splitlines()[0]}") from None  # fmt: skip
+    if not isinstance(entries, dict):
+        raise UsageError(f"argument --config: {first.config!r} must hold a mapping")
+    known = {a.dest for a in p._actions} - {"help", "config", "out", "force", "debug"}
+    unknown = sorted(set(entries) - known)
+    if unknown:
+        raise UsageError(f"argument --config: unknown entries {unknown} in {first.config!r}; "
+                         f"allowed: {', '.join(sorted(known))}")  # fmt: skip
+    # Typed like the command line: every entry goes through its option's parser.
+    text = [x for k, v in entries.items() for x in (f"--{k.replace('_', '-')}", str(v))]
+    defaults = vars(p.parse_args([*text, "--out", first.out]))
+    p.set_defaults(**{k: defaults[k] for k in entries})
+    return p.parse_args(argv)
 
 
 def _speed_range(text: str) -> tuple[float, float]:
@@ -132,7 +162,7 @@ def run(argv: list[str] | None = None) -> Path:
     from .training.imitation import train
     from .training.rundir import check_run_dir, prepare_run_dir, write_run_files
 
-    args = parser().parse_args(argv)
+    args = parse(list(argv or []))
     s = settings_of(args)
     teacher = build_teacher(args.teacher, args.device)
     out = Path(args.out)

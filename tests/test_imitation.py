@@ -94,3 +94,15 @@ def test_bad_input_exits_2_before_writing(tmp_path: Path, capsys, args, match) -
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err, err
     assert not out.exists()
+
+
+def test_config_file_gives_the_defaults(tmp_path: Path, capsys) -> None:
+    cfg = Path(imitate.__file__).parent / "configs" / "dagger-mpc.yaml"
+    args = imitate.parse(["--config", str(cfg), "--out", "x", "--copies", "2"])
+    s = imitate.settings_of(args)
+    assert (s.method, s.teacher, s.steps, s.iterations, s.copies) == ("dagger", "mpc", 200, 3, 2)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("copies: 3\nfoo: 1\n")
+    assert imitate.main(["--config", str(bad), "--out", str(tmp_path / "run")]) == 2
+    assert "unknown entries ['foo']" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
