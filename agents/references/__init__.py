@@ -4,6 +4,8 @@ Modules: ``base`` (the ``Reference`` interface: reading the true state,
 replaying a history), ``optimal`` (the damping history optimised offline
 per episode), ``mpc`` (receding-horizon sampling control), ``planning``
 (batched exact copies of the plant), ``cache`` (the histories, replayed).
+Beside them, deployable in principle: ``mpc_observer`` (``mpc`` on the state
+estimate of ``estimator``, an ensemble Kalman filter on the design model).
 
 Below: their entries in the controller table (``agents.registry``). They
 start from the tuned scheduled hybrid law, so they need its tuned constants.
