@@ -12,7 +12,7 @@ from agents import registry
 from agents.evaluation.rollout import EvalSettings, rollout
 from agents.evaluation.tuning import lookup
 from agents.references import WARM_START_LAW
-from agents.references.estimator import EnsembleFilter, FilterSettings, etkf
+from agents.references.estimator import MEASURED, EnsembleFilter, FilterSettings, etkf
 from agents.references.mpc import MPC, MPCSettings
 from agents.references.mpc_observer import MPCObserver
 from vivenv.vector import BeamTMDVecEnv
@@ -88,6 +88,38 @@ def test_filter_tracks_the_modes_and_the_locked_wake(tuned: dict) -> None:
     env.close()
 
 
+def test_filter_learns_the_sensor_noise(tuned: dict) -> None:
+    """Sensor noise 0.1 (as ``--noise 0.1``, not told to the filter): the innovation-based
+    estimate of the measurement error finds it (within 30 %) and the modes stay within 20 %."""
+    law = registry.make_controller(WARM_START_LAW, tuned)
+    env = BeamTMDVecEnv(1, seed=0, flow_speed=[1.0], warmup=25.0, max_episode_steps=500,
+                        **law.env_kwargs)  # fmt: skip
+    law.bind(env)
+    names = env.get_attr("obs_names", [0])[0]
+    idx = [names.index(s) for s in MEASURED]
+    rng = np.random.default_rng(0)
+    obs = env.reset()
+    f = EnsembleFilter(NoTruth(env), 1, FilterSettings())
+    f.start(obs)
+    err, ref = [], []
+    for t in range(200):
+        a, _ = law.predict(obs)
+        obs, _, _, _ = env.step(a)
+        noisy = obs.copy()
+        noisy[:, idx] += 0.1 * rng.standard_normal((1, len(idx)))
+        f.step(noisy)
+        if t >= 100:
+            x = env.get_state(0)["x"]
+            err.append(f.mean()[0] - x)
+            ref.append(x)
+    err, ref = np.array(err), np.array(ref)
+    assert np.all(np.abs(np.sqrt(f.r2) / 0.1 - 1) < 0.3), np.sqrt(f.r2)
+    assert np.sqrt((err[:, :10] ** 2).mean() / (ref[:, :10] ** 2).mean()) < 0.2
+    assert f.restarts == 0
+    f.close()
+    env.close()
+
+
 def test_never_reads_the_true_state_and_acts(tuned: dict) -> None:
     law = registry.make_controller(WARM_START_LAW, tuned)
     c = MPCObserver(law, MPCSettings(horizon=4, tail=6, samples=4), FilterSettings(members=8),
@@ -143,6 +175,8 @@ def test_registry_entry_and_bad_input(tuned: dict) -> None:
     assert not getattr(c, "reference", False) and c.describe()["filter"]["members"] == 32
     with pytest.raises(ValueError, match="members must be an int >= 4, got 2"):
         FilterSettings(members=2)
+    with pytest.raises(ValueError, match="adapt must be in"):
+        FilterSettings(adapt=1.0)
     with pytest.raises(ValueError, match="rtps must be in"):
         FilterSettings(rtps=1.5)
     with pytest.raises(ValueError, match="obs_std must be a positive number"):

@@ -75,6 +75,9 @@ class FilterSettings:
         Range of the prior's uniformly drawn wake amplitude.
     phase_jitter : float
         Standard deviation of the prior's per-node wake phase (radians).
+    adapt : float
+        Rate in [0, 1) of the online estimate of each channel's measurement
+        variance from the innovations (``obs_std`` is its floor; 0: fixed).
     seed : int
     """
 
@@ -85,6 +88,7 @@ class FilterSettings:
     prior_amplitude: float = 0.01
     wake_amplitude: tuple[float, float] = (1.0, 3.5)
     phase_jitter: float = 0.3
+    adapt: float = 0.02
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -100,6 +104,8 @@ class FilterSettings:
                 raise ValueError(f"{name} must be a number >= 0, got {v!r}")
         if self.rtps > 1:
             raise ValueError(f"rtps must be in [0, 1], got {self.rtps!r}")
+        if not 0 <= self.adapt < 1:
+            raise ValueError(f"adapt must be in [0, 1), got {self.adapt!r}")
         lo, hi = self.wake_amplitude
         if not (0 <= lo <= hi and np.isfinite(hi)):
             raise ValueError(f"wake_amplitude must be (low, high), 0 <= low <= high, got "
@@ -139,13 +145,17 @@ class EnsembleFilter:
         # a generator per member and step was most of the filter's cost.
         self.template = [{**self.models.env.get_state(j), "rng": None} for j in range(n * self.m)]
         self.X = np.zeros((n, self.m, len(self.template[0]["x"])))
+        self.r2 = np.full((n, len(MEASURED)), settings.obs_std**2)
         self.t = 0
+        self.restarts = 0
+        self.fresh = np.zeros(n, dtype=bool)
 
     # ------------------------------------------------------------------ public
     def start(self, obs: np.ndarray) -> None:
         """Draw the prior for every copy (the first assimilation follows the first step)."""
         self.t = 0
         self.X = self._prior(obs[:, self.i_u])
+        self.r2[:] = self.s.obs_std**2
         self._write(obs)
 
     def step(self, obs: np.ndarray) -> None:
@@ -161,8 +171,11 @@ class EnsembleFilter:
         X = np.stack([self.models.env.get_state(j)["x"] for j in range(self.n * m)])
         self.X = X.reshape(self.n, m, -1)
         pred = np.asarray(pred, float).reshape(self.n, m, -1)
-        if dones.any():  # a diverged member was auto-reset: put it at its ensemble's mean
-            self._replace_failed(dones.reshape(self.n, m), pred)
+        # A diverged member was auto-reset (done) or is no longer finite: replace it.
+        failed = dones.reshape(self.n, m) | ~np.isfinite(self.X).all(axis=2)
+        failed |= ~np.isfinite(pred).all(axis=2)
+        if failed.any():
+            self._replace_failed(failed, pred)
         self._add_wake_noise(obs[:, self.i_u])
         self._update(pred, obs)
         self._write(obs)
@@ -218,14 +231,27 @@ class EnsembleFilter:
     def _replace_failed(self, failed: np.ndarray, pred: np.ndarray) -> None:
         for i in np.flatnonzero(failed.any(axis=1)):
             ok = ~failed[i]
-            if not ok.any():
-                raise RuntimeError("mpc-observer: every ensemble member of a copy diverged")
-            self.X[i, ~ok] = self.X[i, ok].mean(axis=0)
-            pred[i, ~ok] = pred[i, ok].mean(axis=0)
+            if ok.any():
+                self.X[i, ~ok] = self.X[i, ok].mean(axis=0)
+                pred[i, ~ok] = pred[i, ok].mean(axis=0)
+            else:  # the whole ensemble was lost: start this copy again from the prior
+                self.restarts += 1
+                u = np.array([pred[i, 0, self.i_u]])
+                self.X[i] = self._prior(np.broadcast_to(u, (self.n,)))[i]
+                pred[i] = 0.0  # finite; this copy skips the update (``fresh``)
+                self.fresh[i] = True
 
     def _update(self, pred: np.ndarray, obs: np.ndarray) -> None:
         y = np.asarray(obs, float)[:, self.i_meas]
-        self.X = etkf(self.X, pred[:, :, self.i_meas], y, self.s.obs_std, self.s.rtps)
+        Y = pred[:, :, self.i_meas]
+        keep = self.fresh  # copies restarted from the prior this step: no update
+        if self.s.adapt > 0:  # E[d^2] = var(Y) + R: the innovations measure the sensor noise
+            d2 = (y - Y.mean(axis=1)) ** 2 - Y.var(axis=1, ddof=1)
+            r2 = (1 - self.s.adapt) * self.r2 + self.s.adapt * np.maximum(d2, self.s.obs_std**2)
+            self.r2 = np.where(keep[:, None], self.r2, r2)
+        Xa = etkf(self.X, Y, y, np.sqrt(self.r2), self.s.rtps)
+        self.X = np.where(keep[:, None, None], self.X, Xa)
+        self.fresh = np.zeros(self.n, dtype=bool)
 
     def _write(self, obs: np.ndarray) -> None:
         """Put the members' states into the model copies (measured flow speed, applied action)."""
@@ -250,8 +276,8 @@ def etkf(X: np.ndarray, Y: np.ndarray, y: np.ndarray, r: float, rtps: float = 0.
         The members' predicted measurements.
     y : ndarray, shape (n, p)
         The measurements.
-    r : float
-        Measurement error standard deviation (every channel).
+    r : float or ndarray, shape (n, p)
+        Measurement error standard deviation (every channel, or per ensemble and channel).
     rtps : float
         Relaxation to prior spread in [0, 1].
 
@@ -263,6 +289,7 @@ def etkf(X: np.ndarray, Y: np.ndarray, y: np.ndarray, r: float, rtps: float = 0.
         ``H`` of the mean), their anomalies ``A (I + S^T S)^{-1/2}``.
     """
     m = X.shape[1]
+    r = np.broadcast_to(np.asarray(r, float), y.shape)[:, None, :]
     xm, ym = X.mean(axis=1, keepdims=True), Y.mean(axis=1, keepdims=True)
     A, S = X - xm, (Y - ym) / (r * np.sqrt(m - 1))
     d = (y[:, None, :] - ym) / r  # (n, 1, p)
