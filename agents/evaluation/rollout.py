@@ -99,11 +99,14 @@ class _Accumulator:
     stroke: np.ndarray = field(init=False)
     power: np.ndarray = field(init=False)
     force_sq: np.ndarray = field(init=False)
+    supplied: np.ndarray = field(init=False)
+    last_stroke: np.ndarray = field(init=False)  # the stroke at the next interval's start
     count: np.ndarray = field(init=False)
     alive: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        for name in ("sumsq", "peak", "stroke", "power", "force_sq", "count"):
+        for name in ("sumsq", "peak", "stroke", "power", "force_sq", "supplied", "last_stroke",
+                     "count"):  # fmt: skip
             setattr(self, name, np.zeros(self.n))
         self.alive = np.ones(self.n, dtype=bool)
 
@@ -118,7 +121,36 @@ class _Accumulator:
         self.stroke = np.where(m, np.maximum(self.stroke, stroke), self.stroke)
         self.power += np.where(m, power, 0.0)
         self.force_sq += np.where(m, force * force, 0.0)
+        self.supplied += np.where(m, supplied_energy(infos, self.last_stroke), 0.0)
+        self.last_stroke = np.array([i["stroke"] for i in infos], dtype=float)
         self.count += m
+
+
+def supplied_energy(infos: Sequence[dict[str, Any]], start_stroke: np.ndarray) -> np.ndarray:
+    """Energy each copy's device put into the structure over the last control interval.
+
+    The variable spring's work ``info["stiffness_work"]`` (``0.5 dk s**2`` at
+    the interval's start) plus the actuator's work: its force is held over
+    the interval (a zero-order hold), so ``int F v_rel dt = F (s_end - s_start)``
+    exactly, ``s`` the stroke (``info["stroke"]`` at the end, ``start_stroke``
+    at the start). A damper (viscous, MR) only dissipates and supplies
+    nothing (its force is not ``info["force"]``; its energy is ``energy``).
+    Positive: energy put in.
+    """
+    spring = np.array([i.get("stiffness_work", 0.0) for i in infos], dtype=float)
+    force = np.array([i["force"] for i in infos], dtype=float)
+    stroke = np.array([i["stroke"] for i in infos], dtype=float)
+    return spring + force * (stroke - start_stroke)
+
+
+def _reset_stroke(venv: Any, obs: np.ndarray) -> np.ndarray:
+    """The stroke after the reset, from the true (noise-free) reset observation."""
+    names = list(venv.get_attr("obs_names", [0])[0])
+    if "stroke" not in names:
+        return np.zeros(obs.shape[0])
+    j = names.index("stroke")
+    scale = np.asarray(venv.get_attr("obs_scale", [0])[0], dtype=float)
+    return np.asarray(obs, dtype=float)[:, j] * scale[j]
 
 
 def _control_dt(venv: Any) -> float:
@@ -158,7 +190,10 @@ def rollout(
         ``rms_episodes``: the RMS of each episode (inf if it failed), for the
         statistics over seeds and episodes (``agents.evaluation.stats``). ``force_rms``:
         the RMS actuator force over the steady part (0 for semi-active and
-        passive devices), the active controllers' effort.
+        passive devices), the active controllers' effort. ``supplied_energy``:
+        the net energy the device put in over the steady part (``supplied_energy``;
+        0 for dampers, the spring work of a variable spring, the actuator work
+        of active control; positive: energy in), mean over the episodes.
     """
     from vivenv.vector import BeamTMDVecEnv
 
@@ -179,6 +214,7 @@ def rollout(
         acc = _Accumulator(len(speeds))
         # A warm-up that diverged shows as a "diverged" termination on the first step.
         obs = venv.reset()
+        acc.last_stroke = _reset_stroke(venv, obs)
         applied = BatchConditions(cond, venv, settings.seed)
         obs = applied.observe(obs)
         steady = np.zeros(len(speeds), dtype=bool)
@@ -221,6 +257,7 @@ def _rows(settings: EvalSettings, acc: _Accumulator, dt: float) -> list[dict[str
                 "energy": float(energy[s].mean()),
                 "power": float(power[s].mean()),
                 "force_rms": float(force_rms[s].mean()),
+                "supplied_energy": float(acc.supplied[s].mean()),
                 "failed": int((~acc.alive[s]).sum()),
                 "rms_episodes": [float(x) if a else math.inf
                                  for x, a in zip(rms[s], acc.alive[s], strict=True)],
