@@ -4,6 +4,8 @@ Modules: ``base`` (the ``Reference`` interface: reading the true state,
 replaying a history), ``optimal`` (the damping history optimised offline
 per episode), ``mpc`` (receding-horizon sampling control), ``planning``
 (batched exact copies of the plant), ``cache`` (the histories, replayed).
+Beside them, deployable in principle: ``mpc_observer`` (``mpc`` on the state
+estimate of ``estimator``, an ensemble Kalman filter on the design model).
 
 Below: their entries in the controller table (``agents.registry``). They
 start from the tuned scheduled hybrid law, so they need its tuned constants.
@@ -18,3 +20,6 @@ for _kind in ("optimal", "mpc"):
     register(ControllerSpec(_kind, "agents.references.optimal:build", {"kind": _kind},
                             needs_tuning=True, constants_of=WARM_START_LAW, reference=True))
 del _kind
+# Deployable in principle (the model, an estimate of the state): not a reference.
+register(ControllerSpec("mpc-observer", "agents.references.mpc_observer:build",
+                        needs_tuning=True, constants_of=WARM_START_LAW))
