@@ -218,8 +218,13 @@ class PolicyController:
             with open(run_dir / VECNORM_FILE, "rb") as fh:
                 vecnorm = pickle.load(fh)
         default_name = run_dir.name if cfg_dir == run_dir else f"{cfg_dir.name}/{run_dir.name}"
-        return cls(model, vecnorm, env_kwargs_from_config(cfg), name or default_name,
-                   env_spec_from_config(cfg), int(cfg.get("frame_stack") or 1))  # fmt: skip
+        policy = cls(model, vecnorm, env_kwargs_from_config(cfg), name or default_name,
+                     env_spec_from_config(cfg), int(cfg.get("frame_stack") or 1))  # fmt: skip
+        if cfg.get("residual") is None:
+            return policy
+        from .residual import ResidualPolicy  # a correction around a law (agents.control.residual)
+
+        return ResidualPolicy.from_entry(policy, cfg["residual"])
 
     def bind(self, env: Any) -> PolicyController:
         """Check that ``env`` is the environment the policy was trained on; returns ``self``.

@@ -34,7 +34,7 @@ KNOWN_KEYS = frozenset({
     "algo", "env_id", "seed", "n_envs", "total_timesteps", "policy", "policy_kwargs",
     "hyperparams", "normalize", "device", "env_kwargs", "flow_speed_range", "reward",
     "max_episode_steps", "vec_env", "eval", "checkpoint_freq", "env_spec", "randomize_params",
-    "randomize_lag", "frame_stack",
+    "randomize_lag", "frame_stack", "residual",
 })  # fmt: skip
 #: Most observations a policy may stack (``frame_stack``: SB3's ``VecFrameStack``).
 MAX_FRAME_STACK = 16

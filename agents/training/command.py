@@ -54,6 +54,7 @@ from vivenv.physics.tmd import tuned_device
 
 from ..common.cli import OneLineParser, UsageError, int_type, one_line, run_main
 from ..control.policy import ENV_SPEC_KEY, MODEL_FILE, env_spec_from_config, read_config
+from ..control.residual import RESIDUAL_KEY, resolve_entry
 from . import checkpoint as ckpt
 from .checks import MAX_N_ENVS, MAX_SEED, MAX_TOTAL_TIMESTEPS, check_config
 from .rundir import check_run_dir, prepare_run_dir, repo_path, repo_relative, write_run_files
@@ -197,6 +198,8 @@ def resolve(args: TrainArgs) -> dict[str, Any]:
         cfg[ENV_SPEC_KEY] = env_spec_from_config({**cfg, ENV_SPEC_KEY: None})
     except (TypeError, ValueError) as err:  # the environment rejects an env_kwargs entry
         raise ValueError(f"config entry env_kwargs: {one_line(err)}") from None
+    if cfg.get(RESIDUAL_KEY) is not None:  # law checked against the env, constants recorded
+        cfg[RESIDUAL_KEY] = resolve_entry(cfg)
     return cfg
 
 

@@ -9,6 +9,7 @@ continues a run from a checkpoint folder.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,8 @@ from . import checkpoint as ckpt
 #: dominate; "amplitude" trains on the interval RMS amplitude instead, which
 #: weights the flow speeds as the evaluation's mean RMS does.
 REWARDS = ("env", "amplitude")
+#: Throughput and the cost of reaching the law, written beside the model.
+TRAIN_STATS_FILE = "train_stats.json"
 #: Offset of the evaluation env's seed from the training seed.
 EVAL_SEED_OFFSET = 10_000
 
@@ -110,6 +113,11 @@ def make_vec_env(cfg: dict[str, Any], n_envs: int, seed: int, speeds: list[float
 
         venv = DummyVecEnv([factory(i) for i in range(n_envs)])
         venv.seed(seed)
+    if cfg.get("residual") is not None:  # the agent's action corrects a law's (below the lag)
+        from ..control.residual import build_law
+        from .wrappers import ResidualAction
+
+        venv = ResidualAction(venv, build_law(cfg["residual"]), cfg["residual"]["bound"])
     if cfg.get("randomize_lag") is not None:
         from .wrappers import RandomLag
 
@@ -176,6 +184,8 @@ class Session:
             self.env = VecNormalize(base, gamma=kw.get("gamma", 0.99), **_norm_kwargs(cfg))
             self.model = self.algo_cls(cfg.get("policy", "MlpPolicy"), self.env, seed=self.seed,
                                        device="cpu", verbose=0, **kw)  # fmt: skip
+            if cfg.get("residual") is not None:  # start from the law: a zero mean correction
+                zero_action_head(self.model)
         else:
             self.state = _read_state(checkpoint)
             self.done = int(self.state.get("num_timesteps", 0))
@@ -212,11 +222,23 @@ class Session:
 
         n_envs = int(self.cfg["n_envs"])
         freq = int(self.cfg["eval"]["freq"])
+        clock = self.clock
+
+        class ReachLaw(BaseCallback):
+            """Record the first evaluation at least as good as the law's (``train_stats``)."""
+
+            def _on_step(self) -> bool:
+                target = clock.get("law_eval_return")
+                if clock.get("reached") is None and target is not None:
+                    if self.parent.last_mean_reward >= target:
+                        clock["reached"] = clock_now(clock, self.num_timesteps)
+                return True
+
         callback = EvalCallback(
             self.eval_env, n_eval_episodes=len(self.eval_speeds),
             eval_freq=max(freq // n_envs, 1), best_model_save_path=str(run_dir / "best"),
             log_path=str(run_dir / "eval"), deterministic=True,
-            callback_on_new_best=SaveVecNormalize(),
+            callback_on_new_best=SaveVecNormalize(), callback_after_eval=ReachLaw(),
         )  # fmt: skip
         if self.state.get("best_mean_reward") is not None:
             callback.best_mean_reward = float(self.state["best_mean_reward"])
@@ -234,6 +256,10 @@ class Session:
         total = int(cfg["total_timesteps"])
         model.tensorboard_log = str(run_dir / "tb")
         extra = {"total_timesteps": total, "algo": cfg["algo"], "seed": self.seed}
+        target = None
+        if self.eval_env is not None:  # the target of "reached the law" (before the clock)
+            target = law_eval_return(cfg, self.eval_speeds, self.seed + EVAL_SEED_OFFSET)
+        self.clock = {**start_clock(self.done), "law_eval_return": target}
         if self.checkpoint is not None:
             extra["resumed_from"] = self.done
         try:
@@ -256,8 +282,10 @@ class Session:
                         f"{total} in {ckpt.checkpoint_root(run_dir)}; resume with: "
                         f"python -m agents.train --resume {run_dir}", guard.signum,
                     )  # fmt: skip
+                stats = train_stats(self.clock, model.num_timesteps)
                 ckpt.save_model_atomic(model, run_dir / MODEL_FILE)
                 ckpt.save_vecnormalize_atomic(self.env, run_dir / VECNORM_FILE)
+                write_train_stats(run_dir, stats)
         except KeyboardInterrupt:  # a second signal: no time for another checkpoint
             record = ckpt.latest(run_dir)
             step = record["num_timesteps"] if record else 0
@@ -267,6 +295,107 @@ class Session:
         finally:
             self.close()
         return run_dir
+
+
+def start_clock(done: int) -> dict[str, Any]:
+    """Wall and CPU clocks (this process, all threads) at the start of training."""
+    return {"wall": time.perf_counter(), "cpu": time.process_time(), "steps": int(done)}
+
+
+def clock_now(clock: dict[str, Any], steps: int) -> dict[str, float]:
+    """Env-steps, wall and CPU seconds since ``start_clock``."""
+    return {"env_steps": int(steps) - clock["steps"],
+            "wall_s": time.perf_counter() - clock["wall"],
+            "cpu_s": time.process_time() - clock["cpu"]}  # fmt: skip
+
+
+def train_stats(clock: dict[str, Any], steps: int) -> dict[str, Any]:
+    """End-to-end throughput and the cost of reaching the law (``train_stats.json``).
+
+    ``reached_law``: env-steps, wall and CPU seconds (from the start of this
+    training, evaluations included) at the first evaluation whose mean return
+    is at least the scheduled law's on the same evaluation episodes
+    (``law_eval_return``); None if none was, or no evaluation ran.
+    """
+    now = clock_now(clock, steps)
+    return {
+        **now,
+        "env_steps_per_s": now["env_steps"] / max(now["wall_s"], 1e-12),
+        "env_steps_per_cpu_s": now["env_steps"] / max(now["cpu_s"], 1e-12),
+        "law_eval_return": clock.get("law_eval_return"),
+        "reached_law": clock.get("reached"),
+    }
+
+
+def write_train_stats(run_dir: Path, stats: dict[str, Any]) -> None:
+    import json
+
+    (Path(run_dir) / TRAIN_STATS_FILE).write_text(json.dumps(stats, indent=1) + "\n")
+    reached = stats["reached_law"]
+    when = ("not reached" if reached is None else
+            f"reached at {reached['env_steps']} steps, {reached['cpu_s']:.1f} CPU-s")  # fmt: skip
+    print(f"throughput: {stats['env_steps_per_s']:.0f} env-steps/s, "
+          f"{stats['env_steps_per_cpu_s']:.0f} per CPU-s ({stats['env_steps']} steps, "
+          f"{stats['wall_s']:.1f} s); the law's evaluation return: {when}")  # fmt: skip
+
+
+def law_eval_return(cfg: dict[str, Any], speeds: list[float], seed: int) -> float | None:
+    """Mean episode return of the scheduled law (or the residual's law) on the eval episodes.
+
+    The law runs on its own environment (damper and sensors) with the run's
+    episode length, warm-up, plant and reward transform, seeded like the
+    evaluation callback's env, so the two returns compare the same episodes.
+    None if the law has no tuned constants.
+    """
+    from ..control.residual import DEFAULT_LAW, build_law, check_entry, tuned_constants
+
+    entry = cfg.get("residual")
+    if entry is None:
+        try:
+            entry = {**check_entry({"law": DEFAULT_LAW}), "constants": tuned_constants(DEFAULT_LAW)}
+        except ValueError:
+            return None
+    law = build_law(entry)
+    drop = ("residual", "frame_stack", "randomize_lag", "randomize_params")
+    own = {k: v for k, v in cfg.items() if k not in drop}
+    kwargs = {**(cfg.get("env_kwargs") or {}), **law.env_kwargs}
+    kwargs.pop("privileged", None)
+    own["env_kwargs"] = kwargs
+    venv = make_vec_env(own, len(speeds), seed, speeds)
+    try:
+        law.bind(venv)
+        obs, total = venv.reset(), np.zeros(len(speeds))
+        for _ in range(int(cfg["max_episode_steps"])):
+            obs, rewards, _, _ = venv.step(law.predict(obs)[0])
+            total += rewards
+    finally:
+        venv.close()
+    return float(np.mean(total))
+
+
+def zero_action_head(model: Any) -> None:
+    """Zero the weights and bias of the layer that outputs the action (mean).
+
+    PPO's ``policy.action_net`` (the Gaussian mean; ``log_std`` is kept: the
+    exploration noise), SAC/TD3's ``actor.mu``: the deterministic action is then
+    exactly 0 for every observation.
+    """
+    import torch
+
+    policy = model.policy
+    head = getattr(policy, "action_net", None)
+    if head is None:
+        actor = getattr(policy, "actor", None)
+        head = getattr(actor, "mu", None)
+        if isinstance(head, torch.nn.Sequential):  # TD3: Linear then Tanh
+            head = next(m for m in reversed(head) if isinstance(m, torch.nn.Linear))
+    if not isinstance(head, torch.nn.Linear):
+        raise ValueError(f"residual: cannot zero the action head of {type(model).__name__}")
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.zero_()
+    if getattr(policy, "actor_target", None) is not None:  # TD3 starts its target equal
+        policy.actor_target.load_state_dict(policy.actor.state_dict())
 
 
 def _read_state(folder: Path) -> dict[str, Any]:

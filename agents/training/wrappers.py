@@ -1,4 +1,4 @@
-"""Training-time randomisation of the actuator: a lag drawn per copy and episode.
+"""Training-time wrappers: a lag drawn per copy and episode; a residual around a law.
 
 ``RandomLag`` wraps a VecEnv of ``BeamTMDEnv`` copies (``BeamTMDVecEnv`` or a
 ``DummyVecEnv``): at each episode start copy ``i`` draws a time constant
@@ -10,6 +10,10 @@ entry then shows the applied (lagged) action, as under the evaluation's
 ``--lag``. A policy trained on a range of lags meets the lag conditions of the
 robustness suite (``--suite robustness``) as a plant it has seen, without
 knowing the value.
+
+``ResidualAction`` turns the policy's action into a bounded correction of a
+classical law's (``agents.control.residual``), so the agent trains around the
+law; the evaluation's ``ResidualPolicy`` does the same arithmetic.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from vivenv.envs.config import initial_action
+
+from ..control.residual import check_bound, residual_action
 
 #: Stream of the lag draws (independent of the env's and the wrappers' streams).
 LAG_STREAM = 0xA61
@@ -91,4 +97,48 @@ class RandomLag(VecEnvWrapper):
             self._start(int(i))
         for i, info in enumerate(infos):
             info["lag_tau"] = float(self.tau[i])
+        return obs, rewards, dones, infos
+
+
+class ResidualAction(VecEnvWrapper):
+    """The policy's action as a correction of ``law``: ``residual_action(law(obs), a, bound)``.
+
+    The law reads the raw observation of ``venv`` (the one the last ``reset``
+    or ``step`` returned, i.e. after an auto-reset the new episode's first), as
+    the evaluation's ``ResidualPolicy`` does; wrap it below any normalisation.
+
+    Parameters
+    ----------
+    venv : VecEnv
+        Copies of ``BeamTMDEnv`` with a one-dimensional action and a Box observation.
+    law : Controller
+        A classical law (``agents.control.residual.build_law``); bound here.
+    bound : float
+        In (0, 1].
+    """
+
+    def __init__(self, venv: Any, law: Any, bound: float) -> None:
+        if venv.action_space.shape != (1,) or len(venv.observation_space.shape or ()) != 1:
+            raise ValueError("ResidualAction needs a one-dimensional action and a Box observation")
+        super().__init__(venv)
+        self.law = law.bind(venv)
+        self.bound = check_bound(bound)
+        self._obs: np.ndarray | None = None
+        #: The last actions sent to the env (law + correction), for inspection.
+        self.applied: np.ndarray | None = None
+
+    def reset(self) -> np.ndarray:
+        self._obs = self.venv.reset()
+        return self._obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        if self._obs is None:
+            raise RuntimeError("ResidualAction: reset() before step()")
+        law, _ = self.law.predict(self._obs)
+        self.applied = residual_action(law, actions, self.bound)
+        self.venv.step_async(self.applied)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self._obs = obs
         return obs, rewards, dones, infos
