@@ -13,9 +13,9 @@ import shlex
 import numpy as np
 import pytest
 
+from agents.control.policy import ResidualPolicy
 from agents.control.residual import (
     DEFAULT_LAW,
-    ResidualPolicy,
     build_law,
     check_bound,
     check_entry,
@@ -131,7 +131,7 @@ def test_training_starts_from_the_law_and_evaluation_rebuilds_the_same_actions(t
 
     # The trained run: the evaluation controller gives the wrapper's actions bit for bit.
     policy = PolicyController.load(run)
-    assert isinstance(policy, ResidualPolicy) and policy.bound == 0.5
+    assert isinstance(policy, ResidualPolicy) and policy.bound == 0.5 and policy.n_stack == 1
     T = 50
     wrapped = ResidualAction(venv(T), build_law(cfg["residual"]), 0.5)
     plain = venv(T)

@@ -27,6 +27,8 @@ import yaml
 
 from vivenv import SystemParams
 
+from .residual import build_law, check_bound, check_entry, residual_action
+
 MODEL_FILE = "model.zip"
 BEST_MODEL_FILE = "best_model.zip"
 VECNORM_FILE = "vecnormalize.pkl"
@@ -222,8 +224,6 @@ class PolicyController:
                      env_spec_from_config(cfg), int(cfg.get("frame_stack") or 1))  # fmt: skip
         if cfg.get("residual") is None:
             return policy
-        from .residual import ResidualPolicy  # a correction around a law (agents.control.residual)
-
         return ResidualPolicy.from_entry(policy, cfg["residual"])
 
     def bind(self, env: Any) -> PolicyController:
@@ -273,3 +273,51 @@ class PolicyController:
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "law": "trained policy", "algo": type(self.model).__name__}
+
+
+class ResidualPolicy(PolicyController):
+    """A trained correction around a law: ``residual_action(law(obs), policy(obs), bound)``.
+
+    ``agents.control.residual`` has the arithmetic and the law; ``load`` builds
+    this for a run whose config has a ``residual`` entry.
+
+    Parameters
+    ----------
+    policy : PolicyController
+        The trained correction (its normalisation and frame stack).
+    law : Controller
+        The law, built from the run's residual entry (``build_law``).
+    bound : float
+        In (0, 1].
+    """
+
+    def __init__(self, policy: PolicyController, law: Any, bound: float) -> None:
+        super().__init__(policy.model, policy.vecnorm, {}, policy.name, policy.env_spec,
+                         policy.n_stack)  # fmt: skip
+        self.env_kwargs = dict(policy.env_kwargs)
+        self.law, self.bound = law, check_bound(bound)
+
+    @classmethod
+    def from_entry(cls, policy: PolicyController, entry: dict[str, Any]) -> ResidualPolicy:
+        entry = check_entry(entry)
+        return cls(policy, build_law(entry), entry["bound"])
+
+    def bind(self, env: Any) -> ResidualPolicy:
+        super().bind(env)
+        self.law.bind(env)
+        return self
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        correction, state = super().predict(observation, state, episode_start, deterministic)
+        law, _ = self.law.predict(observation)
+        return residual_action(law, correction, self.bound), state
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "law": f"residual around {self.law.name}",
+                "bound": self.bound}  # fmt: skip

@@ -18,8 +18,8 @@ A run's config carries the entry::
 tuning, ``agents.evaluation.tuning``), recorded so that evaluation rebuilds
 exactly the law the policy was trained around, whatever the tuning cache
 holds later. The training side is ``agents.training.wrappers.ResidualAction``
-(a VecEnv wrapper); the evaluation side is ``ResidualPolicy`` (built by
-``PolicyController.load`` from the run's config).
+(a VecEnv wrapper); the evaluation side is ``agents.control.policy.ResidualPolicy``
+(built by ``PolicyController.load`` from the run's config).
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 
 from .. import registry
-from .policy import PolicyController
 
 #: The config entry and its keys.
 RESIDUAL_KEY = "residual"
@@ -119,18 +118,18 @@ def check_law_env(law: Any, spec: dict[str, Any]) -> None:
     """ValueError unless ``law`` can act on an env of ``env_spec`` ``spec`` (sensors, damper)."""
     from vivenv.envs.beam_tmd import BeamTMDEnv
 
-    from .policy import env_spec
-
     env = BeamTMDEnv(**law.env_kwargs)  # the law's own environment
     try:
-        mine = env_spec(env)
+        mine = {key: getattr(env.config, key) for key in ENV_KEYS}
     finally:
         env.close()
     for key in ENV_KEYS:
         if key in spec and not _same(mine[key], spec[key]):
-            raise ValueError(f"residual.law {law.name!r} cannot act on this env: its {key} is "
-                             f"{mine[key]!r}, the env's {spec[key]!r} (set env_id or env_kwargs "
-                             f"to the law's damper)")  # fmt: skip
+            raise ValueError(
+                f"residual.law {law.name!r} cannot act on this env: its {key} is "
+                f"{mine[key]!r}, the env's {spec[key]!r} (set env_id or env_kwargs "
+                f"to the law's damper)"
+            )
     missing = [s for s in law._sensors() if s not in spec["obs_names"]]
     if missing:
         hint = " (env_kwargs.include_flow_speed=true)" if "u" in missing else ""
@@ -162,48 +161,3 @@ def resolve_entry(cfg: dict[str, Any]) -> dict[str, Any] | None:
         entry["constants"] = tuned_constants(entry["law"])
     check_law_env(build_law(entry), cfg["env_spec"])
     return entry
-
-
-class ResidualPolicy(PolicyController):
-    """A trained correction around a law: ``residual_action(law(obs), policy(obs), bound)``.
-
-    Parameters
-    ----------
-    policy : PolicyController
-        The trained correction (its normalisation and frame stack).
-    law : Controller
-        The law, built from the run's residual entry (``build_law``).
-    bound : float
-        In (0, 1].
-    """
-
-    def __init__(self, policy: PolicyController, law: Any, bound: float) -> None:
-        super().__init__(policy.model, policy.vecnorm, {}, policy.name, policy.env_spec,
-                         policy.n_stack)  # fmt: skip
-        self.env_kwargs = dict(policy.env_kwargs)
-        self.law, self.bound = law, check_bound(bound)
-
-    @classmethod
-    def from_entry(cls, policy: PolicyController, entry: dict[str, Any]) -> ResidualPolicy:
-        entry = check_entry(entry)
-        return cls(policy, build_law(entry), entry["bound"])
-
-    def bind(self, env: Any) -> ResidualPolicy:
-        super().bind(env)
-        self.law.bind(env)
-        return self
-
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:
-        correction, state = super().predict(observation, state, episode_start, deterministic)
-        law, _ = self.law.predict(observation)
-        return residual_action(law, correction, self.bound), state
-
-    def describe(self) -> dict[str, Any]:
-        return {**super().describe(), "law": f"residual around {self.law.name}",
-                "bound": self.bound}  # fmt: skip
