@@ -1,0 +1,178 @@
+"""Learning controllers against the scheduled law: per-speed RMS and seed statistics.
+
+Reads the JSON that ``python -m agents.evaluate`` writes (``--json``: the
+nominal grid with the law, the references, the best passive design and the
+trained runs, several seeds of one config pooled by the evaluation) and the
+``train_stats.json`` of the training runs (``--runs``), and writes to ``--out``:
+
+- ``summary.json``: per controller the grid-mean RMS and the per-speed RMS;
+  per pooled config the mean over seeds, the seeds' means, the evaluation's
+  IQM (normalised by the best passive design per episode) with its
+  stratified-bootstrap interval and P(improvement) over ``--baseline``; the
+  issue's targets checked (mean <= 95 % of the law's, P(improvement) >= 0.9,
+  below best passive at every speed, gap to the reference); the training cost;
+- ``per_speed.csv`` (controller, u, rms) and ``seeds.csv`` (run, mean RMS,
+  ratio to the law, training throughput, CPU-s to reach the law);
+- ``per_speed_rms.png``: per-speed RMS of the law, the learners, the
+  reference and the best passive design, and the seeds' grid means.
+
+Run: ``python -m experiments.learning_summary --json results/learning/eval/results.json
+--runs '/tmp/learn/runs/ppo-residual_s*' --out results/learning``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import glob
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+LAW = "groundhook-hybrid-scheduled"
+REFERENCE = "optimal"
+PASSIVE = "best-passive"
+
+
+def per_speed(entry: dict[str, Any]) -> tuple[list[float], list[float]]:
+    rows = entry["rows"]
+    return [r["u"] for r in rows], [r["rms"] for r in rows]
+
+
+def pool(ctrl: dict[str, Any], runs: list[str]) -> dict[str, Any]:
+    """A config's entry: per-speed RMS and grid mean averaged over its seeds."""
+    rms = np.mean([per_speed(ctrl[r])[1] for r in runs], axis=0)
+    u = per_speed(ctrl[runs[0]])[0]
+    return {"mean_rms": float(np.mean([ctrl[r]["mean_rms"] for r in runs])),
+            "rows": [{"u": s, "rms": float(v)} for s, v in zip(u, rms, strict=True)]}  # fmt: skip
+
+
+def targets(name: str, ctrl: dict[str, Any], stats: dict[str, Any], law: str) -> dict[str, Any]:
+    """The issue's targets for ``name``, measured (``met`` per target)."""
+    mean = ctrl[name]["mean_rms"]
+    u, rms = per_speed(ctrl[name])
+    _, passive = per_speed(ctrl[PASSIVE])
+    _, ref = per_speed(ctrl[REFERENCE])
+    below = [r < p for r, p in zip(rms, passive, strict=True)]
+    gaps = [r / o for r, o in zip(rms, ref, strict=True)]
+    poi = stats.get(name, {}).get("prob_improvement")
+    return {
+        "mean_over_law": mean / ctrl[law]["mean_rms"],
+        "mean_5pct_below_law": mean <= 0.95 * ctrl[law]["mean_rms"],
+        "prob_improvement_over_law": poi,
+        "poi_at_least_0.9": poi is not None and poi >= 0.9,
+        "below_best_passive_at": {str(s): b for s, b in zip(u, below, strict=True)},
+        "below_best_passive_everywhere": all(below),
+        "gap_mean_vs_reference": mean / ctrl[REFERENCE]["mean_rms"],
+        "gap_per_speed_vs_reference": {str(s): g for s, g in zip(u, gaps, strict=True)},
+        "reference": REFERENCE,
+    }
+
+
+def train_cost(pattern: str) -> list[dict[str, Any]]:
+    out = []
+    for run in sorted(glob.glob(pattern)):
+        path = Path(run) / "train_stats.json"
+        if path.is_file():
+            out.append({"run": Path(run).name, **json.loads(path.read_text())})
+    return out
+
+
+def figure(ctrl: dict[str, Any], pooled: dict[str, list[str]], law: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [3, 2]})
+    show = [PASSIVE, law, REFERENCE, *[n for n in ctrl if n in pooled or "best-semi" in n]]
+    show += [n for n in ctrl if n.startswith("ppo-semi-active")]
+    for name in dict.fromkeys(show):
+        if name in ctrl:
+            u, rms = per_speed(ctrl[name])
+            ax.plot(u, np.asarray(rms) * 1e3, marker="o", ms=3, label=name)
+    ax.set(xlabel="flow speed u", ylabel="steady RMS midspan amplitude x 1e3",
+           title="nominal grid")  # fmt: skip
+    ax.legend(fontsize=7)
+    x = 0
+    for label, runs in pooled.items():
+        means = [ctrl[r]["mean_rms"] * 1e3 for r in runs if r in ctrl]
+        bx.scatter(np.full(len(means), x), means, label=f"{label} seeds")
+        x += 1
+    bx.axhline(ctrl[law]["mean_rms"] * 1e3, color="k", ls="--", label=law)
+    bx.axhline(0.95 * ctrl[law]["mean_rms"] * 1e3, color="k", ls=":", label="5 % below the law")
+    bx.axhline(ctrl[REFERENCE]["mean_rms"] * 1e3, color="g", ls="-.", label=REFERENCE)
+    bx.set(xticks=range(len(pooled)), xticklabels=[k.split(" (")[0] for k in pooled],
+           ylabel="grid-mean RMS x 1e3", title="seeds")  # fmt: skip
+    bx.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--json", required=True, help="agents.evaluate results.json")
+    p.add_argument("--runs", default="", help="glob of the training run directories")
+    p.add_argument("--baseline", default=LAW)
+    p.add_argument("--out", default="results/learning")
+    args = p.parse_args(argv)
+    data = json.loads(Path(args.json).read_text())
+    ctrl, stats = data["controllers"], data.get("statistics", {})
+    for need in (args.baseline, REFERENCE, PASSIVE):
+        if need not in ctrl:
+            p.error(f"--json has no controller {need!r}")
+    pooled = {n: s["controllers"] for n, s in stats.items() if len(s.get("controllers", [])) > 1}
+    ctrl = {**ctrl, **{label: pool(ctrl, runs) for label, runs in pooled.items()}}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    law_mean = ctrl[args.baseline]["mean_rms"]
+    summary: dict[str, Any] = {
+        "source": args.json, "settings": data["settings"], "baseline": args.baseline,
+        "controllers": {}, "configs": {},
+    }  # fmt: skip
+    for name, c in ctrl.items():
+        u, rms = per_speed(c)
+        summary["controllers"][name] = {"mean_rms": c["mean_rms"], "speeds": u, "rms": rms,
+                                        "statistics": stats.get(name)}  # fmt: skip
+    for label, runs in pooled.items():
+        means = [ctrl[r]["mean_rms"] for r in runs]
+        summary["configs"][label] = {
+            "runs": runs, "seed_mean_rms": means, "mean_over_seeds": float(np.mean(means)),
+            "std_over_seeds": float(np.std(means, ddof=1)) if len(means) > 1 else 0.0,
+            "statistics": stats[label], "targets": targets(label, ctrl, stats, args.baseline),
+        }  # fmt: skip
+    cost = train_cost(args.runs) if args.runs else []
+    summary["training"] = cost
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    with open(out / "per_speed.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["controller", "u", "rms"])
+        for name, c in summary["controllers"].items():
+            w.writerows([name, s, r] for s, r in zip(c["speeds"], c["rms"], strict=True))
+    by_run = {c["run"]: c for c in cost}
+    with open(out / "seeds.csv", "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["config", "run", "mean_rms", "over_law", "env_steps", "env_steps_per_cpu_s",
+                    "cpu_s", "reached_law_cpu_s"])  # fmt: skip
+        for label, runs in pooled.items():
+            for r in runs:
+                t = by_run.get(Path(r).name, {})
+                reached = (t.get("reached_law") or {}).get("cpu_s")
+                mean = ctrl[r]["mean_rms"]
+                w.writerow([label, Path(r).name, mean, mean / law_mean, t.get("env_steps"),
+                            t.get("env_steps_per_cpu_s"), t.get("cpu_s"), reached])  # fmt: skip
+    figure(ctrl, pooled, args.baseline, out / "per_speed_rms.png")
+    for label, c in summary["configs"].items():
+        t = c["targets"]
+        print(f"{label}: mean over seeds {c['mean_over_seeds']:.5f} (law {law_mean:.5f}, "
+              f"{t['mean_over_law']:.3f}x), P(improvement) {t['prob_improvement_over_law']}, "
+              f"below best passive everywhere: {t['below_best_passive_everywhere']}, "
+              f"gap vs {REFERENCE} {t['gap_mean_vs_reference']:.3f}")  # fmt: skip
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
