@@ -80,15 +80,16 @@ def train_cost(pattern: str) -> list[dict[str, Any]]:
     return out
 
 
-def figure(ctrl: dict[str, Any], pooled: dict[str, list[str]], law: str, path: Path) -> None:
+def figure(
+    ctrl: dict[str, Any], pooled: dict[str, list[str]], law: str, extra: list[str], path: Path
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [3, 2]})
-    show = [PASSIVE, law, REFERENCE, *[n for n in ctrl if n in pooled or "best-semi" in n]]
-    show += [n for n in ctrl if n.startswith("ppo-semi-active")]
+    show = [PASSIVE, law, REFERENCE, *pooled, *[n for n in ctrl if n in extra]]
     for name in dict.fromkeys(show):
         if name in ctrl:
             u, rms = per_speed(ctrl[name])
@@ -117,6 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", required=True, help="agents.evaluate results.json")
     p.add_argument("--runs", default="", help="glob of the training run directories")
     p.add_argument("--baseline", default=LAW)
+    p.add_argument("--show", nargs="*", default=["ppo-semi-active", "ppo-v1-dr-nou"],
+                   help="other controllers of the JSON to draw")  # fmt: skip
     p.add_argument("--out", default="results/learning")
     args = p.parse_args(argv)
     data = json.loads(Path(args.json).read_text())
@@ -164,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
                 mean = ctrl[r]["mean_rms"]
                 w.writerow([label, Path(r).name, mean, mean / law_mean, t.get("env_steps"),
                             t.get("env_steps_per_cpu_s"), t.get("cpu_s"), reached])  # fmt: skip
-    figure(ctrl, pooled, args.baseline, out / "per_speed_rms.png")
+    figure(ctrl, pooled, args.baseline, args.show, out / "per_speed_rms.png")
     for label, c in summary["configs"].items():
         t = c["targets"]
         print(f"{label}: mean over seeds {c['mean_over_seeds']:.5f} (law {law_mean:.5f}, "
