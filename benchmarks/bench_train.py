@@ -1,4 +1,4 @@
-"""End-to-end PPO training throughput: the default config before and after, same run.
+"""End-to-end PPO training throughput: the default config and a faster one, same run.
 
 Each case is a resolved ``agents.train`` config (``agents/configs/ppo.yaml``'s
 default with a few overrides), trained through ``agents.training.session.Session``
@@ -9,11 +9,17 @@ all alike; each round trains ``--steps`` env-steps from scratch (after one
 warm-up round that compiles or loads numba's cache). Reported per case: the
 median over rounds of env-steps per wall second and per CPU second of this
 process (``process_time``: the steadier figure on a loaded machine), and the
-ratio to the first case (``before``).
+ratio to the first case (``default``).
 
-``before`` is the default PPO config as it was (16 copies x 256 steps per
-update, minibatches of 512, 10 epochs: 80 gradient steps per 4096 env-steps);
-``after`` is today's default (``agents/configs/ppo.yaml``). Torch runs on one
+``default`` is the default PPO config (``agents/configs/ppo.yaml``: 16 copies
+x 256 steps per update, minibatches of 512, 10 epochs: 80 gradient steps per
+4096 env-steps); ``fast`` keeps 4096 env-steps per update but takes them as 128
+copies x 32 steps, minibatches of 1024 and 4 epochs (16 gradient steps): about
+3x the end-to-end throughput, since the gradient steps, not the environment,
+dominate the default's cost. ``fast`` is *not* the default: it learns less per
+CPU-second (seed 0, nominal eval speeds: the default's evaluation return went
+from -186 to -113 in 150k steps, 35 CPU-s; ``fast`` was at -165 after 450k
+steps, 34 CPU-s, and unstable; lr 1e-3 did not rescue it). Torch runs on one
 thread in both (``Session`` sets it).
 
 Run: ``python benchmarks/bench_train.py [--steps 32768] [--rounds 3] [--json]``.
@@ -28,8 +34,8 @@ import time
 from typing import Any
 
 #: The cases: overrides of ``agents/configs/ppo.yaml``'s default (``-p`` / ``--n-envs``).
-BEFORE = {"n_envs": 16, "hyperparams": {"n_steps": 256, "batch_size": 512, "n_epochs": 10}}
-CASES: dict[str, dict[str, Any]] = {"before": BEFORE, "after": {}}
+FAST = {"n_envs": 128, "hyperparams": {"n_steps": 32, "batch_size": 1024, "n_epochs": 4}}
+CASES: dict[str, dict[str, Any]] = {"default": {}, "fast": FAST}
 
 
 def config(case: dict[str, Any], steps: int) -> dict[str, Any]:
@@ -80,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
             "env_steps_per_s": statistics.median(n / w for w, _, n in runs),
             "env_steps_per_cpu_s": statistics.median(n / c for _, c, n in runs),
         }
-    base = out["before"]
+    base = out["default"]
     for name, row in out.items():
         row["ratio_wall"] = row["env_steps_per_s"] / base["env_steps_per_s"]
         row["ratio_cpu"] = row["env_steps_per_cpu_s"] / base["env_steps_per_cpu_s"]

@@ -1,21 +1,17 @@
 # PPO hyperparameters, keyed by environment id; the env entry is merged over
 # `default`. Values are plain YAML: names (activation_fn, "lin_<x>" schedules)
 # are mapped explicitly in agents/training/session.py, never evaluated.
-# Throughput (benchmarks/bench_train.py): 128 copies x 32 steps per update (4096
-# env-steps, as the earlier 16 x 256), minibatches of 1024 and 4 epochs: 16 gradient
-# steps per update instead of 80, ~3x the env-steps per CPU-second end to end. The
-# committed policies were trained with 16 x 256, 512, 10 epochs (their config.yaml).
 default:
-  n_envs: 128
+  n_envs: 16
   total_timesteps: 1000000
   policy: MlpPolicy
   policy_kwargs:
     net_arch: [64, 64]
     activation_fn: tanh
   hyperparams:
-    n_steps: 32
-    batch_size: 1024
-    n_epochs: 4
+    n_steps: 256
+    batch_size: 512
+    n_epochs: 10
     gamma: 0.99
     gae_lambda: 0.95
     learning_rate: 3.0e-4
