@@ -69,6 +69,9 @@ class ControllerSpec:
         A reference on the true model and state (not deployable).
     counterpart : str or None
         For an MR law, the viscous law it is compared with (the two-device table).
+    in_default : bool
+        Whether the default evaluation (``agents.evaluation.lineup``) includes it;
+        False for controllers too slow for the main job (run them by name).
     """
 
     name: str
@@ -81,6 +84,7 @@ class ControllerSpec:
     device: str = "viscous"
     reference: bool = False
     counterpart: str | None = None
+    in_default: bool = True
 
     def __post_init__(self) -> None:
         if not self.name or any(ch.isspace() for ch in self.name) or "/" in self.name:

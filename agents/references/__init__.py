@@ -20,6 +20,8 @@ for _kind in ("optimal", "mpc"):
     register(ControllerSpec(_kind, "agents.references.optimal:build", {"kind": _kind},
                             needs_tuning=True, constants_of=WARM_START_LAW, reference=True))
 del _kind
-# Deployable in principle (the model, an estimate of the state): not a reference.
+# Deployable in principle (the model, an estimate of the state): not a reference. Not in
+# the main job: it filters and plans every step of every episode (about 4 CPU-min on the
+# nominal grid); results/observer holds its evaluation.
 register(ControllerSpec("mpc-observer", "agents.references.mpc_observer:build",
-                        needs_tuning=True, constants_of=WARM_START_LAW))
+                        needs_tuning=True, constants_of=WARM_START_LAW, in_default=False))
