@@ -160,3 +160,15 @@ def test_a_registered_toy_law_builds_and_is_listed() -> None:
     finally:
         assert unregister("toy-passive") is spec
     assert not registry.known("toy-passive") and "toy-passive" not in tuning.TUNERS
+
+
+def test_in_default_false_keeps_a_known_name_out_of_the_main_job() -> None:
+    assert registry.known("mpc-observer") and not registry.spec("mpc-observer").in_default
+    assert "mpc-observer" not in lineup.default_controllers()
+    spec = ControllerSpec("toy-slow", f"{__name__}:build_toy", control_class="passive",
+                          in_default=False)  # fmt: skip
+    register(spec)
+    try:
+        assert "toy-slow" not in lineup.default_controllers(references=False)
+    finally:
+        unregister("toy-slow")
