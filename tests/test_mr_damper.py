@@ -51,7 +51,7 @@ def test_published_table_converted_to_si():
     assert P.gamma == pytest.approx(363.0e4) and P.beta == pytest.approx(363.0e4)
     assert (P.A, P.n, P.eta, P.v_max) == (301.0, 2.0, 190.0, 2.25)
     assert P.time_constant == pytest.approx(1 / 190.0)
-    assert P.kernel_args() == tuple(getattr(P, f) for f in mr.KERNEL_FIELDS)
+    assert P.kernel_args() == tuple(getattr(P, f) for f in mr.KERNEL_FIELDS[:-1]) + (P.eta,)
 
 
 @pytest.mark.parametrize(
@@ -245,7 +245,8 @@ def test_scaling_is_a_similitude_of_the_paper_test():
     m = 2 * 0.3 / (1 + math.pi / 12)  # Den Hartog, midspan, default beam (model.md 7)
     c_dh = 2 * 0.3 * s.omega_ref * math.sqrt(3 * m / (8 * (1 + m) ** 3))
     assert s.force_ratio == pytest.approx(s.force_capacity / (c_dh * s.omega_ref * s.stroke_ref))
-    assert P.scaled(c_eq_max=10.0).alpha_b == pytest.approx(2 * free.params.alpha_b)
+    doubled = dimensionless_mr(P, c_eq_max=10.0).params
+    assert doubled.alpha_b == pytest.approx(2 * free.params.alpha_b)
 
 
 def test_scaling_rejects_bad_values():

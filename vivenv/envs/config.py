@@ -142,6 +142,9 @@ class EnvConfig:
     stiffness_map: str = "log"
     k_rate: float | None = S.K_RATE
     device: str = "viscous"
+    stiffness_passive: bool = False
+    # device="mr": the damper in SI (``physics.mr_params.MRDamperParams``); None otherwise.
+    mr_params: Any = None
 
     @property
     def tmd(self) -> bool:
@@ -231,10 +234,14 @@ def make_config(
     stiffness_map: str = "log",
     k_rate: float | None = S.K_RATE,
     device: str = "viscous",
+    stiffness_passive: bool = False,
+    mr_model: str | None = None,
+    mr_params: Any = None,
 ) -> EnvConfig:
     """Validate the environment's keyword arguments (ValueError / TypeError)."""
     p = _resolve_params(params, absorber)
     V.choice("device", device, DEVICES)
+    mr_si = _mr_damper(device, mr_model, mr_params)
     V.choice("control", control, CONTROL_MODES)
     V.choice("observation", observation, OBSERVATION_MODES)
     if not isinstance(include_flow_speed, (bool, np.bool_)):
@@ -254,6 +261,7 @@ def make_config(
     c_top = max(p.c, c_max if control in ("semi-active", "semi-active-kc") else 0.0)
     h_max = absorber_step_limit(p, c_top)
     kc = S.validate(k_min, k_max, stiffness_map, k_rate)
+    stiffness_passive = S.check_passive(stiffness_passive, control)
     if control == "semi-active-kc":
         h_k = S.spring_step_limit(p, max(kc[1], p.k), c_min, c_top)
         if h_k < h_max and isinstance(dt, (int, float)) and dt > STEP_LIMIT_MARGIN * h_k:
@@ -264,7 +272,7 @@ def make_config(
             )
         h_max = min(h_max, h_k)
     if device == "mr":
-        h_max, dt = _mr_step_limit(p, control, dt)
+        h_max, dt = _mr_step_limit(p, control, dt, mr_si)
     dt_used, n_sub = _resolve_dt(control_dt, dt, h_max)
     if n_sub > MAX_SUB_STEPS:
         raise ValueError(
@@ -296,22 +304,40 @@ def make_config(
         stiffness_map=kc[2],
         k_rate=kc[3],
         device=device,
+        stiffness_passive=stiffness_passive,
+        mr_params=mr_si,
     )
 
 
-def _mr_step_limit(p: SystemParams, control: str, dt: float | None) -> tuple[float, float | None]:
+def _mr_damper(device: str, model: str | None, spec: Any) -> Any:
+    """The MR damper (SI) of ``mr_model`` / ``mr_params`` (``mr_params.resolve_params``)."""
+    from ..physics.mr_params import MODELS, resolve_params
+
+    if device != "mr":
+        if model is not None or spec is not None:
+            raise ValueError(f"mr_model / mr_params need device='mr', got device={device!r}")
+        return None
+    damper = resolve_params(spec)
+    if model is not None and V.choice("mr_model", model, MODELS) != damper.model:
+        raise ValueError(f"mr_model={model!r} but mr_params is a {damper.model!r} damper")
+    return damper
+
+
+def _mr_step_limit(
+    p: SystemParams, control: str, dt: float | None, damper: Any = None
+) -> tuple[float, float | None]:
     """Step limit of the MR damper's explicit coupling, and the step to resolve.
 
     The default ``dt`` (``ENV_DT``) means the device's own default: the
     largest step within the limit that divides ``control_dt`` (``dt=None``).
     """
-    from ..physics.mr_scaling import default_scaling
+    from ..physics.mr_scaling import scaling_of
 
     if control != "semi-active":
         raise ValueError(f"device='mr' needs control='semi-active', got control={control!r}")
     if p.absorber != "tmd":
         raise ValueError(f"device='mr' needs an absorber, got absorber={p.absorber!r}")
-    mr = default_scaling().params
+    mr = scaling_of(damper).params
     c1_top = mr.coefficients(mr.v_max)[2]
     return absorber_step_limit(p, MR_COUPLING_FACTOR * c1_top), (None if dt == ENV_DT else dt)
 
