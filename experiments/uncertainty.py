@@ -16,7 +16,8 @@ of the mean RMS of ``eta(1/2)`` under
   episodes with every copy's state ``x`` (beam, wake, absorber) multiplied by
   ``1 + rel N(0, 1)`` after the warm-up (``BeamTMDVecEnv.set_state``), ``n_perturbed``
   draws; the largest change of the mean;
-- **float64 vs float32 policy evaluation** (the trained policies): the
+- **float64 vs float32 policy evaluation** (the plain trained policies; a
+  residual policy, a law plus a network, is left out of this part): the
   network cast to float64 and fed float64 observations (normalised in
   float64), against SB3's float32 ``predict`` on the same episodes.
 
@@ -209,7 +210,8 @@ def measure(c: Any, args: Args, headline: Any) -> tuple[dict[str, Any], list[dic
         pert.append(abs(p / h - 1.0))
         table.append({"controller": c.name, "variant": f"perturbed {j}", "mean_rms": p})
     f64 = None  # not applicable: a law, not a network
-    if isinstance(c, PolicyController):
+    # A plain network only: a residual policy (a law plus a network) has no float64 path here.
+    if type(c) is PolicyController:
         m64 = grid_mean(rollout(Float64Policy(c), headline), slice(None))
         f64 = abs(m64 / h - 1.0)
         table.append({"controller": c.name, "variant": "float64", "mean_rms": m64})

@@ -428,6 +428,8 @@ def test_uncertainty_float32_path_is_sb3s_predict_and_float64_differs_only_sligh
     rng = np.random.default_rng(0)
     for run_dir in COMMITTED_POLICIES:
         pc = PolicyController.load(run_dir)
+        if type(pc) is not PolicyController:  # residual policies: not measured in float64
+            continue
         n = int(np.prod(pc.model.observation_space.shape))
         obs = (rng.standard_normal((64, n)) * 0.5).astype(np.float32)
         ref, _ = pc.predict(obs)
