@@ -155,6 +155,10 @@ class Lockstep:
         some problems and extend others).
     memory : int
         L-BFGS-B ``maxcor``.
+    unit : float
+        The searches run on ``x / unit``: L-BFGS-B's first step (before any
+        curvature is known) has 2-norm ``unit`` in action units; later steps do
+        not depend on it.
     progress : callable, optional
         Called after every batch with this object (``used``, ``best``, ``batches``,
         and ``trail``: the best costs and counts after every batch).
@@ -169,12 +173,15 @@ class Lockstep:
         limit: Callable[[np.ndarray, np.ndarray], np.ndarray],
         memory: int = 10,
         progress: Callable[[Lockstep], None] | None = None,
+        unit: float = 1.0,
     ) -> None:
         self.P = len(x0)
         self.best_x = np.asarray(x0, np.float32).copy()
         self.best = np.asarray(f0, float).copy()
         self.scale = np.asarray(scale, float)
         self.evaluate, self.limit, self.memory, self.progress = evaluate, limit, memory, progress
+        self.unit = float(unit)
+        self.values: list[list[float]] = [[] for _ in range(self.P)]  # every cost evaluated
         self.used = np.zeros(self.P, int)
         self.batches = 0
         self.searches = 0  # searches evaluated in the last batch
@@ -185,15 +192,16 @@ class Lockstep:
         self._answers: dict[int, tuple[float, np.ndarray] | None] = {}
         self._done: set[int] = set()
         self._errors: list[BaseException] = []
+        self._stopping = False
 
     # ------------------------------------------------------------ worker side
     def _ask(self, p: int, x: np.ndarray) -> tuple[float, np.ndarray]:
         with self._cv:
             self._asks[p] = np.asarray(x, float).copy()
             self._cv.notify_all()
-            while p not in self._answers:
+            while p not in self._answers and not self._stopping:
                 self._cv.wait()
-            answer = self._answers.pop(p)
+            answer = self._answers.pop(p, None)
         if answer is None:
             raise _Stop
         return answer
@@ -201,8 +209,11 @@ class Lockstep:
     def _work(self, p: int) -> None:
         from scipy.optimize import minimize
 
-        def fun(x: np.ndarray) -> tuple[float, np.ndarray]:
-            return self._ask(p, x)
+        u = self.unit
+
+        def fun(y: np.ndarray) -> tuple[float, np.ndarray]:  # x = u y
+            f, g = self._ask(p, u * y)
+            return f, u * g
 
         opts = {
             "maxcor": self.memory,
@@ -217,10 +228,10 @@ class Lockstep:
                 before = self.best[p]
                 minimize(
                     fun,
-                    self.best_x[p].astype(float),
+                    self.best_x[p].astype(float) / u,
                     jac=True,
                     method="L-BFGS-B",
-                    bounds=[(-1.0, 1.0)] * self.best_x.shape[1],
+                    bounds=[(-1.0 / u, 1.0 / u)] * self.best_x.shape[1],
                     options=opts,
                 )
         except _Stop:
@@ -265,14 +276,12 @@ class Lockstep:
                 self._answer(self._batch(asks))
         except KeyboardInterrupt:
             self.interrupted = True
-        finally:  # stop every search still running
-            while any(t.is_alive() for t in threads):
-                with self._cv:
-                    pending = list(self._asks)
-                    self._asks = {}
-                self._answer({p: None for p in pending})
-                for t in threads:
-                    t.join(timeout=0.05)
+        finally:  # stop every search still running (also those asked, not yet answered)
+            with self._cv:
+                self._stopping = True
+                self._cv.notify_all()
+            for t in threads:
+                t.join()
         if self._errors:
             raise self._errors[0]
         return self
@@ -291,6 +300,7 @@ class Lockstep:
         f, g = self.evaluate(go, x)
         for q, p in enumerate(go):
             self.used[p] += 1
+            self.values[p].append(float(f[q]))
             if f[q] < self.best[p]:
                 self.best[p], self.best_x[p] = f[q], x[q]
             out[p] = _scaled(f[q], g[q], self.scale[p])

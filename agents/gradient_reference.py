@@ -64,6 +64,8 @@ class GradientSettings:
         ``gradient_lockstep.perturbed``).
     memory : int
         L-BFGS-B's number of correction pairs (``maxcor``).
+    first_step : float
+        2-norm of L-BFGS-B's first step in action units (``Lockstep``'s ``unit``).
     """
 
     lead: int = 50
@@ -72,6 +74,7 @@ class GradientSettings:
     block: int = 25
     step: float = 1e-5
     memory: int = 10
+    first_step: float = 0.1
 
     def __post_init__(self) -> None:
         _check_int("lead", self.lead, 0)
@@ -81,6 +84,8 @@ class GradientSettings:
             raise ValueError(
                 f"screen must be <= evaluations ({self.evaluations}), got {self.screen}"
             )
+        if not (np.isfinite(self.first_step) and self.first_step > 0):
+            raise ValueError(f"first_step must be a positive number, got {self.first_step!r}")
         if not (np.isfinite(self.step) and 0 < self.step <= 0.1):
             raise ValueError(f"step must be a number in (0, 0.1], got {self.step!r}")
 
@@ -105,6 +110,10 @@ class GradientResult:
     interrupted : bool
     env_steps : int
     seconds : float
+    picked : tuple of str
+        The start each episode's best history came from.
+    values : list of list of float
+        Every cost evaluated, per search (episode ``e``, start ``s``: ``e * S + s``).
     """
 
     history: np.ndarray
@@ -116,6 +125,8 @@ class GradientResult:
     interrupted: bool
     env_steps: int
     seconds: float
+    picked: tuple[str, ...]
+    values: list[list[float]]
 
 
 class OptimalGradient(Reference):
@@ -262,11 +273,11 @@ def optimise_gradient(
         if log is None:
             return
         best = ls.best.reshape(E, S).min(axis=1)
-        ratio = best / start_cost.min(axis=1)
+        ratio = np.sqrt(best / start_cost.min(axis=1))  # of the RMS
         log(
             f"optimal-gradient: batch {ls.batches:4d}  searches {ls.searches:3d}  "
             f"evaluations/episode {ls.used.reshape(E, S).sum(axis=1).mean():6.1f}  "
-            f"best/start mean {ratio.mean():.4f} min {ratio.min():.4f}  "
+            f"RMS best/start mean {ratio.mean():.4f} min {ratio.min():.4f}  "
             f"{wc.env_steps / 1e6:8.1f}M env-steps  {time.perf_counter() - t_begin:7.0f} s"
         )
 
@@ -279,6 +290,7 @@ def optimise_gradient(
             _screening(E, S, o),
             o.memory,
             report,
+            unit=o.first_step,
         ).run()
     finally:
         wc.close()
@@ -298,6 +310,8 @@ def optimise_gradient(
         ls.interrupted,
         wc.env_steps,
         time.perf_counter() - t_begin,
+        tuple(names[k] for k in pick.tolist()),
+        ls.values,
     )
 
 
