@@ -59,7 +59,7 @@ def test_forward_difference_matches_central(episodes) -> None:
         down[:, idx, idx] -= h
         pts = np.concatenate([up, down], axis=1).reshape(-1, 30)
         val = wc.value([s for s in states for _ in range(60)], pts).reshape(2, 2, 30)
-        width = (up[:, idx, idx].astype(float) - down[:, idx, idx].astype(float))
+        width = up[:, idx, idx].astype(float) - down[:, idx, idx].astype(float)
         central = (val[:, 0] - val[:, 1]) / width
     finally:
         wc.close()
