@@ -1,0 +1,232 @@
+"""Absorber designs: Den Hartog's closed forms and numerically tuned baselines.
+
+The numerical optimum depends on the evaluation (grid, episodes, warm-up,
+environment defaults, model parameters) and on the physics code, so it is
+cached in a small JSON together with everything it was computed for,
+including a fingerprint of what the physics does (``physics_fingerprint``:
+a hash of short fixed trajectories of the environment step), and recomputed
+when any of that differs. A refactor that keeps every bit keeps the cache;
+any change of the dynamics, the integrator or the step invalidates it.
+
+Cache files. The committed ``agents/evaluation/tuned_baselines.json`` (``DEFAULT_CACHE``,
+the default evaluation) is read-only data, looked up first; new entries go
+to the user's cache, ``$VIVENV_CACHE_DIR/tuned_baselines.json`` if that
+variable is set, else ``platformdirs.user_cache_dir("vivenv")`` (``user_cache``),
+or to a file the caller names (``agents.evaluate --tuning-cache``). Nothing
+is written inside the package unless a caller names the committed file
+itself (to refresh it after a physics change).
+
+Devices. The seed's absorber (``beta = 0.3, k = 100``) is tuned to
+``sqrt(k / beta) = 18.3``, twice the beam's first frequency (8.79), so it
+mostly adds mass and its damping barely matters. The semi-active and active
+controllers therefore drive the Den Hartog-tuned absorber (same mass,
+``k`` from the optimal frequency ratio), and the constant-c optimum
+("best-passive") is computed on that same device; "best-passive-kc" frees
+``k`` too.
+
+The MR damper (``device="mr"``, ``agents.control.mr``): its laws' constants
+(best constant command, continuous groundhook gains; ``MR_TUNERS``) are
+tuned on the same design conditions, in cache entries of their own: the key
+adds ``device`` and ``mr_fingerprint`` (the MR env step's hash), so the
+viscous entries, and the committed file, are untouched.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+from vivenv import SystemParams
+from vivenv.physics.tmd import tuned_device
+
+from .. import registry
+from ..common.cache import CACHE_ENV_VAR, CACHE_FILE, read_entries, user_cache
+from ..common.files import atomic_write_text
+from ..common.fingerprint import mr_fingerprint, physics_fingerprint
+from .rollout import EvalSettings
+
+#: Re-exported from ``agents.common``: the cache folder and the physics fingerprints.
+__all__ = ["CACHE_ENV_VAR", "CACHE_FILE", "DEFAULT_CACHE", "MR_TUNERS", "TUNERS", "cache_key",
+           "load_or_optimise", "lookup", "mr_fingerprint", "optimise_baselines",
+           "physics_fingerprint", "read_entries", "tuned_device", "tuners",
+           "user_cache"]  # fmt: skip
+
+#: The committed tuned baselines: read-only data, looked up before the user's cache.
+DEFAULT_CACHE = Path(__file__).with_name("tuned_baselines.json")
+#: Settings remembered in the cache (the oldest are dropped first).
+MAX_CACHE_ENTRIES = 8
+#: Bump when the tuning procedure or the scoring (``agents.evaluation.rollout``) changes, to
+#: invalidate cached results. 2: failed episodes score inf. 3: the damping search
+#: ends at 18 (the step limit), the scheduled laws.
+TUNING_VERSION = 3
+
+
+class TableTuners(Mapping):
+    """The tuners of one device's laws, read from the controller table when used.
+
+    Name -> tuner, in table order (the order they run in: a tuner may start from
+    the constants of the laws before it); a law is here when its spec names a
+    ``tuner`` (``agents.registry.ControllerSpec``). The entry point is imported
+    when the tuner is looked up, so listing the names imports nothing.
+    """
+
+    def __init__(self, device: str) -> None:
+        self.device = device
+
+    def _names(self) -> list[str]:
+        return [s.name for s in registry.specs(device=self.device) if s.tuner is not None]
+
+    def __getitem__(self, name: str) -> Callable[..., dict[str, Any]]:
+        if name not in self._names():
+            raise KeyError(name)
+        return registry.resolve(registry.spec(name).tuner)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+
+#: Name -> tuner(device, settings, already tuned) -> constants (``agents.evaluation.tuners``),
+#: in dependency order: the viscous laws of the controller table that name a tuner.
+TUNERS: Mapping[str, Callable[..., dict[str, Any]]] = TableTuners("viscous")
+#: The MR laws' tuners (``optimise_baselines(..., device="mr")``).
+MR_TUNERS: Mapping[str, Callable[..., dict[str, Any]]] = TableTuners("mr")
+
+
+def tuners(device: str = "viscous") -> Mapping[str, Callable[..., dict[str, Any]]]:
+    """The tuners of ``device``'s laws: ``TUNERS`` (viscous) or ``MR_TUNERS`` ("mr")."""
+    if device not in ("viscous", "mr"):
+        raise ValueError(f"device must be 'viscous' or 'mr', got {device!r}")
+    return TUNERS if device == "viscous" else MR_TUNERS
+
+
+def optimise_baselines(
+    settings: EvalSettings,
+    base: SystemParams | None = None,
+    log: Callable[[str], None] = print,
+    done: dict[str, Any] | None = None,
+    device: str = "viscous",
+) -> dict[str, Any]:
+    """Numerically tuned constants of the baselines (see the module docstring).
+
+    Entries already in ``done`` are kept; the others are computed.
+    ``device="mr"``: the MR laws' constants (``MR_TUNERS``).
+    """
+    dev = tuned_device(base)
+    out = dict(done or {})
+    for name, tuner in tuners(device).items():
+        if name not in out:
+            out[name] = tuner(dev, settings, out)
+            log(f"{name}: {out[name]}")
+    return out
+
+
+# --------------------------------------------------------------------- cache
+def _env_defaults() -> dict[str, Any]:
+    from vivenv.envs.beam_tmd import BeamTMDEnv
+
+    sig = inspect.signature(BeamTMDEnv.__init__)
+    names = ("control_dt", "c_min", "c_max", "F_max", "eta_ref", "dt", "observation")
+    return {n: sig.parameters[n].default for n in names if n in sig.parameters}
+
+
+def _physics(params: SystemParams) -> dict[str, Any]:
+    """The fields with defaults resolved (``gamma=None`` means ``mu * r``)."""
+    out = params.to_dict()
+    if hasattr(params, "gamma_value"):
+        out["gamma"] = params.gamma_value
+    return out
+
+
+def cache_key(
+    settings: EvalSettings, base: SystemParams | None = None, device: str = "viscous"
+) -> dict[str, Any]:
+    """Everything the tuned values depend on (JSON round-tripped, so comparable).
+
+    ``device="mr"`` adds the device and ``mr_fingerprint`` (a viscous key is
+    as it always was, so the committed entries stay valid).
+    """
+    key = {
+        "version": TUNING_VERSION,
+        "physics_fingerprint": physics_fingerprint(),
+        "settings": settings.to_dict(),
+        "params": _physics(base or SystemParams()),
+        "env_defaults": _env_defaults(),
+    }
+    tuners(device)  # validates the name
+    if device != "viscous":
+        key["device"] = device
+        key["mr_fingerprint"] = mr_fingerprint()
+    return json.loads(json.dumps(key, sort_keys=True, default=str))
+
+
+def lookup(
+    settings: EvalSettings,
+    base: SystemParams | None = None,
+    files: tuple[Path, ...] | None = None,
+    log: Callable[[str], None] = print,
+    device: str = "viscous",
+) -> dict[str, Any]:
+    """The cached values for ``settings`` (possibly incomplete; {} if none), reading only.
+
+    ``files``: where to look, first hit wins (default: the committed file,
+    then the user's cache).
+    """
+    key = cache_key(settings, base, device)
+    for path in files if files is not None else (DEFAULT_CACHE, user_cache()):
+        entry = next((e for e in read_entries(path, log) if e.get("key") == key), None)
+        if entry is not None and set(tuners(device)) <= set(entry.get("values", {})):
+            return dict(entry["values"])
+    return {}
+
+
+def load_or_optimise(
+    settings: EvalSettings,
+    base: SystemParams | None = None,
+    cache: Path | str | None = None,
+    log: Callable[[str], None] = print,
+    read_only: tuple[Path, ...] = (DEFAULT_CACHE,),
+    device: str = "viscous",
+) -> dict[str, Any]:
+    """Tuned baselines for ``settings``: from ``read_only`` or ``cache``, else computed.
+
+    New values are written to ``cache`` only (default ``user_cache()``),
+    atomically, so concurrent runs never see half a file. ``device="mr"``:
+    the MR laws' constants, in entries of their own (``cache_key``).
+    """
+    cache = Path(cache) if cache is not None else user_cache()
+    key = cache_key(settings, base, device)
+    found = lookup(settings, base, (*read_only, cache), log=log, device=device)
+    if found:
+        return found
+    entries = read_entries(cache, log)
+    entry = next((e for e in entries if e.get("key") == key), None)
+    done = dict(entry["values"]) if entry else {}
+    for path in read_only:  # an incomplete committed entry: tune only what it lacks
+        old = next((e for e in read_entries(path, log) if e.get("key") == key), None)
+        done = {**(old or {}).get("values", {}), **done}
+    log(f"tuning baselines for these settings ({cache} lacks them); this takes a few minutes")
+    extra = {} if device == "viscous" else {"device": device}
+    values = optimise_baselines(settings, base, log=log, done=done, **extra)
+    # Forget entries of other code (they cannot be hit again) and the oldest other
+    # settings, but never the default evaluation's.
+    code = ("version", "physics_fingerprint")
+    others = [e for e in entries if e.get("key") != key
+              and all((e.get("key") or {}).get(c) == key[c] for c in code)]  # fmt: skip
+    default = cache_key(EvalSettings(), base, device)
+    keep = [e for e in others if e.get("key") == default]
+    rest = [e for e in others if e.get("key") != default]
+    room = max(MAX_CACHE_ENTRIES - 1 - len(keep), 0)
+    entries = keep + rest[max(len(rest) - room, 0) :]
+    entries.append({"key": key, "values": values})
+    try:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(cache, json.dumps({"entries": entries}, indent=1, sort_keys=True) + "\n")
+    except OSError as err:  # e.g. a read-only home: the values are still returned
+        log(f"could not write the tuning cache {cache}: {err}")
+    return values
