@@ -1,4 +1,4 @@
-"""``optimal-gradient`` (``agents.gradient_reference``): FD gradient, monotone search, replay."""
+"""``optimal-gradient`` (``agents.references.gradient``): FD gradient, monotone search, replay."""
 
 from __future__ import annotations
 
@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.gradient_lockstep import WindowCost, perturbed
-from agents.gradient_reference import GradientSettings, OptimalGradient, optimise_gradient
-from agents.reference_cache import ReferenceCache
-from agents.references import MPC, MPCSettings, Optimal, OptimalSettings
+from agents.evaluation.rollout import EvalSettings, rollout
+from agents.evaluation.tuning import lookup
+from agents.references.cache import ReferenceCache
+from agents.references.gradient import GradientSettings, OptimalGradient, optimise_gradient
+from agents.references.lockstep import WindowCost, perturbed
+from agents.references.mpc import MPC, MPCSettings
+from agents.references.optimal import Optimal, OptimalSettings
 from agents.registry import make_controller
-from agents.rollout import EvalSettings, rollout
-from agents.tuning import lookup
 from vivenv.vector import BeamTMDVecEnv
 
 #: A short episode: 40 steps, the last 20 scored, the last 30 optimised.

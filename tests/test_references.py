@@ -19,6 +19,7 @@ from agents.evaluation.rollout import EvalSettings, rollout
 from agents.evaluation.tuning import lookup
 from agents.references import cache as reference_cache
 from agents.references.cache import ReferenceCache, decode, encode
+from agents.references.gradient import GradientSettings
 from agents.references.mpc import MPC, MPCSettings
 from agents.references.optimal import Optimal, OptimalSettings
 from agents.references.planning import Planner
@@ -54,19 +55,24 @@ def test_no_controller_beats_the_references(tuned: dict, cache_dir: Path) -> Non
 
     The references are deterministic (seeded), so no tolerance is needed; by
     construction ``optimal`` is never worse than its warm starts (the scheduled
-    hybrid law and ``mpc``) episode by episode.
+    hybrid law and ``mpc``) episode by episode, and ``optimal-gradient`` (on a
+    tiny budget here) never worse than its starts (the law, ``optimal``, ``mpc``).
     """
     rms = {}
-    for name in ("optimal", "mpc", "best-passive", "groundhook-hybrid-scheduled",
-                 "clipped-optimal-continuous-scheduled", str(POLICY)):  # fmt: skip
+    for name in ("optimal", "mpc", "optimal-gradient", "best-passive",
+                 "groundhook-hybrid-scheduled", "clipped-optimal-continuous-scheduled",
+                 str(POLICY)):  # fmt: skip
         c = make_controller(name, tuned)
+        if name == "optimal-gradient":
+            c.options, c.log = GradientSettings(evaluations=6, screen=2), None
         if name == str(POLICY):
             c.env_kwargs = {**comparison.trained_damper(name), **c.env_kwargs}
         rms[c.name] = np.array([r["rms"] for r in rollout(c, SHORT)])
-    best_ref = np.minimum(rms["optimal"], rms["mpc"])
+    best_ref = np.minimum.reduce([rms["optimal"], rms["mpc"], rms["optimal-gradient"]])
     for name, values in rms.items():
         assert np.all(np.isfinite(values)), name
         assert np.all(best_ref <= values), (name, values, best_ref)
+    assert np.all(rms["optimal-gradient"] <= rms["optimal"])
     assert np.all(rms["optimal"] <= rms["mpc"])
     assert np.all(rms["optimal"] <= rms["groundhook-hybrid-scheduled"])
     # The search finds something: the optimum is not just the warm start.

@@ -1,8 +1,10 @@
-"""References on the true model and state (not deployable): ``optimal`` and ``mpc``.
+"""References on the true model and state (not deployable): ``optimal``, ``mpc``, ...
 
 Modules: ``base`` (the ``Reference`` interface: reading the true state,
 replaying a history), ``optimal`` (the damping history optimised offline
-per episode), ``mpc`` (receding-horizon sampling control), ``planning``
+per episode), ``mpc`` (receding-horizon sampling control), ``gradient``
+(``optimal-gradient``: the history optimised by L-BFGS-B, its
+finite-difference gradients batched by ``lockstep``), ``planning``
 (batched exact copies of the plant), ``cache`` (the histories, replayed).
 
 Below: their entries in the controller table (``agents.registry``). They
@@ -18,3 +20,6 @@ for _kind in ("optimal", "mpc"):
     register(ControllerSpec(_kind, "agents.references.optimal:build", {"kind": _kind},
                             needs_tuning=True, constants_of=WARM_START_LAW, reference=True))
 del _kind
+# L-BFGS-B over the whole history, started from the law, optimal and mpc (their caches).
+register(ControllerSpec("optimal-gradient", "agents.references.gradient:build",
+                        needs_tuning=True, constants_of=WARM_START_LAW, reference=True))

@@ -1,6 +1,6 @@
 """Window cost, its finite-difference gradient, and L-BFGS-B run for many problems in lockstep.
 
-The machinery of ``agents.gradient_reference`` (``optimal-gradient``):
+The machinery of ``agents.references.gradient`` (``optimal-gradient``):
 
 - ``WindowCost``: for ``Q`` problems at once (an episode's true state at the
   first optimised step ``start`` and a damping history ``x`` from there to the

@@ -1,13 +1,13 @@
 """``optimal-gradient``: the damping history of each episode optimised by L-BFGS-B.
 
-A reference as ``optimal`` (``agents.references``): per episode, from the
+A reference as ``optimal`` (``agents.references.optimal``): per episode, from the
 true state right after the evaluation's warm-up, the damping actions from
 step ``start = skip - lead`` to the episode's end are optimised for the
 evaluation's window cost (sum of ``eta_mid**2`` over ``[skip, n_steps)``,
 exactly what ``agents.rollout`` scores), with bounds [-1, 1], by
 ``scipy.optimize.minimize(method="L-BFGS-B")``; the gradient by batched
 forward differences on restored planning copies
-(``agents.gradient_lockstep.WindowCost``). The earlier actions are the
+(``agents.references.lockstep.WindowCost``). The earlier actions are the
 start's.
 
 Starts, per episode: the scheduled hybrid law's closed-loop history,
@@ -16,7 +16,7 @@ committed histories of the default evaluation cost nothing). Every start
 is searched for ``screen`` evaluations (one evaluation: the cost and its
 gradient), then only the episode's best continues, to ``evaluations`` in
 all. All searches of all episodes run in lockstep, their evaluations in
-one batch of planning copies (``gradient_lockstep.Lockstep``). The best
+one batch of planning copies (``lockstep.Lockstep``). The best
 history evaluated is kept, so the result is never worse than the best
 start (with ``optimal`` among the starts, never worse than ``optimal``).
 It is replayed open loop and the model is exact: the evaluated episode is
@@ -33,11 +33,13 @@ from typing import Any
 
 import numpy as np
 
-from .controllers import Controller
-from .gradient_lockstep import Lockstep, WindowCost
+from .. import registry
+from ..control.base import Controller
+from . import WARM_START_LAW
+from .base import Reference, _check_int, run_offline
+from .cache import ReferenceCache
+from .lockstep import Lockstep, WindowCost
 from .planning import Planner, window_weight
-from .reference_cache import ReferenceCache
-from .references import Reference, _check_int, run_offline
 
 #: Bump when the search code here changes its results (part of the cache key).
 GRADIENT_VERSION = 1
@@ -61,7 +63,7 @@ class GradientSettings:
         Steps perturbed together (planning copies per search and batch).
     step : float
         Forward-difference step in action units (float32 actions; see
-        ``gradient_lockstep.perturbed``).
+        ``lockstep.perturbed``).
     memory : int
         L-BFGS-B's number of correction pairs (``maxcor``).
     first_step : float
@@ -69,7 +71,7 @@ class GradientSettings:
     """
 
     lead: int = 50
-    evaluations: int = 40
+    evaluations: int = 32
     screen: int = 4
     block: int = 25
     step: float = 1e-5
@@ -333,3 +335,14 @@ def _screening(E: int, S: int, o: GradientSettings) -> Callable[..., np.ndarray]
         return limit.copy()
 
     return schedule
+
+
+def build(b: Any) -> OptimalGradient:
+    """Entry point of the table (``agents.registry``): starts from the law, ``optimal``, ``mpc``.
+
+    ``optimal`` and ``mpc`` are the table's own (their default settings and
+    caches), so their cached histories are the starts.
+    """
+    optimal = registry.make_controller("optimal", b.tuned, b.base)
+    law = registry.make_controller(WARM_START_LAW, b.tuned, b.base)
+    return OptimalGradient(law, GradientSettings(), ReferenceCache(), optimal, optimal.mpc)
