@@ -26,6 +26,7 @@ history so far (not cached).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -71,8 +72,8 @@ class GradientSettings:
     """
 
     lead: int = 50
-    evaluations: int = 32
-    screen: int = 4
+    evaluations: int = 28
+    screen: int = 3
     block: int = 25
     step: float = 1e-5
     memory: int = 10
@@ -145,8 +146,9 @@ class OptimalGradient(Reference):
     """
 
     name = kind = "optimal-gradient"
-    #: Where the progress lines go (one per batch of evaluations); None: silent.
-    log: Callable[[str], None] | None = print
+    #: Where the progress lines go (one per batch of evaluations, flushed: the
+    #: runs are long); None: silent.
+    log: Callable[[str], None] | None = functools.partial(print, flush=True)
 
     def __init__(
         self,
