@@ -229,8 +229,11 @@ def _views() -> dict[str, Any]:
         "CLASSICAL": tuple(s.name for s in viscous),
         "NEEDS_TUNING": frozenset(s.name for s in viscous if s.needs_tuning),
         "REFERENCES": tuple(s.name for s in viscous if s.reference),
-        "OPTIMAL": {s.name: (s.kwargs["mode"], s.kwargs["scheduled"]) for s in viscous
-                    if s.entry_point == "agents.control.lqg:build"},  # fmt: skip
+        "OPTIMAL": {
+            s.name: (s.kwargs["mode"], s.kwargs["scheduled"])
+            for s in viscous
+            if s.entry_point == "agents.control.lqg:build"
+        },  # fmt: skip
         "MR_CONTROLLERS": tuple(s.name for s in mr),
         "MR_NEEDS_TUNING": frozenset(s.name for s in mr if s.needs_tuning),
         "KNOWN": names("viscous") + names("mr"),

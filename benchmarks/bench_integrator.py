@@ -87,8 +87,10 @@ def bench(n_modes: int, duration: float, u: float = 1.0) -> None:
     sim.advance(x0.copy(), 10, u)
     plain_rk4(sim, x0, 10 * 1e-5, 1e-5, u)
     compile_s = time.perf_counter() - t_c0
-    print(f"\nn_modes = {n_modes}, u = {u}, {duration:g} time units "
-          f"(compile/first call {compile_s:.2f} s, cached on disk afterwards)")
+    print(
+        f"\nn_modes = {n_modes}, u = {u}, {duration:g} time units "
+        f"(compile/first call {compile_s:.2f} s, cached on disk afterwards)"
+    )
     t_eval = np.array([duration])
     ref = reference_solve(p, duration, u, x0, t_eval, rtol=1e-11, atol=1e-13,
                           method="DOP853" if n_modes <= 10 else "Radau")  # fmt: skip
@@ -124,8 +126,10 @@ def bench(n_modes: int, duration: float, u: float = 1.0) -> None:
     for name, h, t, e in rows:
         print(f"{name:34s} {h:10.2e} {t:9.4f} {duration / t:11.1f} {t / t_e:8.1f}x {e:11.2e}")
     for method, (rtol, t_s) in matched.items():
-        print(f"at matched accuracy (error <= {e_fast:.1e}): solve_ivp {method} needs rtol "
-              f"{rtol:g}, {t_s / t_e:.0f}x the ETDRK4 time")
+        print(
+            f"at matched accuracy (error <= {e_fast:.1e}): solve_ivp {method} needs rtol "
+            f"{rtol:g}, {t_s / t_e:.0f}x the ETDRK4 time"
+        )
 
 
 def _etd(sim, x0, n, u):

@@ -51,8 +51,9 @@ def main() -> None:
     args = p.parse_args()
     tuned = lookup(EvalSettings(), log=lambda _: None)
     if WARM_START_LAW not in tuned:
-        raise SystemExit("the committed tuned baselines are missing "
-                         "(agents/evaluation/tuned_baselines.json)")
+        raise SystemExit(
+            "the committed tuned baselines are missing (agents/evaluation/tuned_baselines.json)"
+        )
     print(f"mpc defaults: {asdict(MPCSettings())}")
     measure((1.0,), 1, args.steps, tuned)
     measure(DEFAULT_SPEEDS, 2, args.steps, tuned)

@@ -393,9 +393,11 @@ def test_committed_tuning_cache_matches_the_default_evaluation() -> None:
     entries = json.loads(tuning.DEFAULT_CACHE.read_text())["entries"]
     key = tuning.cache_key(EvalSettings())
     entry = next((e for e in entries if e["key"] == key), None)
-    assert entry is not None, ("agents/evaluation/tuned_baselines.json is stale: run python -m "
-                               "agents.evaluate --tuning-cache "
-                               "agents/evaluation/tuned_baselines.json")
+    assert entry is not None, (
+        "agents/evaluation/tuned_baselines.json is stale: run python -m "
+        "agents.evaluate --tuning-cache "
+        "agents/evaluation/tuned_baselines.json"
+    )
     assert set(tuning.TUNERS) <= set(entry["values"])
 
 
@@ -451,7 +453,11 @@ def test_config_loading_and_overrides(tmp_path) -> None:
     assert train.parse_overrides(["gamma=0.9", "net=[8, 8]"]) == {"gamma": 0.9, "net": [8, 8]}
     # YAML 1.1 would keep 1e-3 a string; a number on the command line is a number.
     assert train.parse_overrides(["lr=1e-3", "r=[0, 2E+1]", "name=e5", "n=3"]) == {
-        "lr": 1e-3, "r": [0, 20.0], "name": "e5", "n": 3}
+        "lr": 1e-3,
+        "r": [0, 20.0],
+        "name": "e5",
+        "n": 3,
+    }
     with pytest.raises(ValueError, match="key=value, got 'gamma'"):
         train.parse_overrides(["gamma"])
     with pytest.raises(ValueError, match="unknown activation_fn 'swish'"):

@@ -85,8 +85,10 @@ TRAIN_USAGE = [
     ("--n-envs 100000", "argument --n-envs: must be <= 1024"),
     ("--checkpoint-freq -1", "argument --checkpoint-freq: must be >= 0"),
     ("--algo a2c", "argument --algo: invalid choice: 'a2c' \\(choose from"),
-    ("--env-id nosuch/Env-v0", "env_id must be a registered vivenv environment id .* "
-     "got 'nosuch/Env-v0'"),
+    (
+        "--env-id nosuch/Env-v0",
+        "env_id must be a registered vivenv environment id .* got 'nosuch/Env-v0'",
+    ),
     ("--env-id CartPole-v1", "env_id must be a registered vivenv environment id"),
     ("--config-dir {tmp}/bad_yaml", "bad_yaml/ppo.yaml is not valid YAML \\(line 2"),
     ("--config-dir {tmp}/no_steps -s reward=env", "config has no 'max_episode_steps' entry"),
@@ -286,7 +288,9 @@ def test_installed_vivenv_train_exits_0_on_success_and_2_on_bad_input(tmp_path) 
     bad = subprocess.run([exe, "--seed", "-1"], env=env, capture_output=True, text=True,
                          timeout=300)  # fmt: skip
     assert (bad.returncode, bad.stderr) == (
-        2, "vivenv-train: error: argument --seed: must be >= 0, got '-1'\n")
+        2,
+        "vivenv-train: error: argument --seed: must be >= 0, got '-1'\n",
+    )
 
 
 def test_python_m_entry_points_exit_with_the_status(tmp_path) -> None:
@@ -338,16 +342,37 @@ def test_main_job_in_a_fresh_clone_writes_only_untracked_files(tmp_path) -> None
                    capture_output=True, timeout=120)  # fmt: skip
     committed = (clone / "results" / "main" / "results.json").read_bytes()
     env = {**env_for_subprocess(tmp_path / "cache"), "PYTHONPATH": str(clone)}
-    argv = [sys.executable, "-m", "agents.evaluate", "-c", "none", "den-hartog", "--speeds",
-            "1.0", "--episodes", "1", "--warmup", "1", "--n-steps", "24", "--skip", "8"]
+    argv = [
+        sys.executable,
+        "-m",
+        "agents.evaluate",
+        "-c",
+        "none",
+        "den-hartog",
+        "--speeds",
+        "1.0",
+        "--episodes",
+        "1",
+        "--warmup",
+        "1",
+        "--n-steps",
+        "24",
+        "--skip",
+        "8",
+    ]
     done = subprocess.run(argv, env=env, cwd=clone, capture_output=True, text=True,
                           timeout=900)  # fmt: skip
     assert done.returncode == 0, done.stderr
     out = Path("runs", "evaluate", "main")
     assert done.stdout.strip().splitlines()[-1].startswith(f"wrote {out}/results.json")
     assert json.loads((clone / out / "results.json").read_text())["settings"]["speeds"] == [1.0]
-    status = subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"],
-                            cwd=clone, capture_output=True, text=True, check=True).stdout
+    status = subprocess.run(
+        ["git", "status", "--porcelain", "--untracked-files=all"],
+        cwd=clone,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     assert status == ""
     assert (clone / "results" / "main" / "results.json").read_bytes() == committed
 

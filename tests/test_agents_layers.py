@@ -67,7 +67,7 @@ def test_no_import_circle_in_agents() -> None:
         state[n] = 1
         for m in sorted(g[n]):
             if state.get(m) == 1:
-                cycles.append(stack[stack.index(m):] + [m])
+                cycles.append(stack[stack.index(m) :] + [m])
             elif m not in state:
                 visit(m, stack + [m])
         state[n] = 2

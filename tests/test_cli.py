@@ -18,8 +18,9 @@ def run_json(capsys, *argv):
 
 
 def test_modes_json_matches_library(capsys):
-    out = run_json(capsys, "modes", "--count", "4", "--set", "k=1000", "--set", "beta=0.2",
-                   "--json")
+    out = run_json(
+        capsys, "modes", "--count", "4", "--set", "k=1000", "--set", "beta=0.2", "--json"
+    )
     p = SystemParams(k=1000.0, beta=0.2)
     np.testing.assert_allclose(out["omega"], natural_frequencies(p, 4))
     exact = run_json(capsys, "modes", "--exact", "--count", "3", "--set", "m_a=0", "--json")
@@ -62,7 +63,10 @@ def test_bad_input_is_a_clear_error(capsys):
 
 def test_parsers():
     assert parse_sets(SystemParams, ["n_modes=4", "wake=uniform", "k=2"]) == {
-        "n_modes": 4, "wake": "uniform", "k": 2.0}
+        "n_modes": 4,
+        "wake": "uniform",
+        "k": 2.0,
+    }
     with pytest.raises(ValueError, match="NAME=VALUE, got 'k'"):
         parse_sets(SystemParams, ["k"])
 

@@ -62,8 +62,13 @@ def _single(cond: Condition, u: float, seed: int, kw: dict) -> np.ndarray:
         Condition(lag=0.1),
         Condition(ramp=(0.8, 1.4, 0.5)),
         Condition(turbulence=0.2, turbulence_time=0.3),
-        Condition(params=(("k", "x", 0.8), ("beta", "=", 0.1)), noise=0.1, lag=0.05,
-                  ramp=(0.9, 1.3, 0.4), turbulence=0.1),  # fmt: skip
+        Condition(
+            params=(("k", "x", 0.8), ("beta", "=", 0.1)),
+            noise=0.1,
+            lag=0.05,
+            ramp=(0.9, 1.3, 0.4),
+            turbulence=0.1,
+        ),  # fmt: skip
     ],
     ids=["noise", "lag", "ramp", "turbulence", "combined"],
 )
@@ -160,8 +165,12 @@ def test_parse_set(text, expected) -> None:
 
 @pytest.mark.parametrize(
     "text, match",
-    [("q=1", "NAME one of"), ("k", "NAME one of"), ("k=abc", "not a number"),
-     ("k=nan", "must be finite")],  # fmt: skip
+    [
+        ("q=1", "NAME one of"),
+        ("k", "NAME one of"),
+        ("k=abc", "not a number"),
+        ("k=nan", "must be finite"),
+    ],  # fmt: skip
 )
 def test_parse_set_rejects(text, match) -> None:
     with pytest.raises(ValueError, match=match):

@@ -141,8 +141,13 @@ def test_compiled_kernel_equals_pure_python():
     runs = []
     for disable in ("0", "1"):
         env = dict(os.environ, NUMBA_DISABLE_JIT=disable)
-        out = subprocess.run([sys.executable, "-c", _PYFUNC_SCRIPT], env=env,
-                             capture_output=True, text=True, check=True)
+        out = subprocess.run(
+            [sys.executable, "-c", _PYFUNC_SCRIPT],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         runs.append(json.loads(out.stdout))
     np.testing.assert_allclose(runs[0]["x"], runs[1]["x"], rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(runs[0]["stats"], runs[1]["stats"], rtol=1e-12, atol=1e-15)

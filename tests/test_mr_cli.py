@@ -50,8 +50,26 @@ def test_replay_json_and_outputs(tmp_path, capsys):
 
 def test_fit_writes_a_file_that_replay_reads_back(tmp_path, capsys):
     p = tmp_path / "P.json"
-    assert main(["damper", "fit", str(EXCERPT), "--out", str(p), "--model", "bouc-wen-asym",
-                 "--skip", "0.02", "--max-evals", "3", "--window", "9.99:10.18"]) == 0
+    assert (
+        main(
+            [
+                "damper",
+                "fit",
+                str(EXCERPT),
+                "--out",
+                str(p),
+                "--model",
+                "bouc-wen-asym",
+                "--skip",
+                "0.02",
+                "--max-evals",
+                "3",
+                "--window",
+                "9.99:10.18",
+            ]
+        )
+        == 0
+    )
     params, fit = read_params(p)
     assert params.model == "bouc-wen-asym" and fit["nrmse"] < fit["nrmse_start"]
     assert fit["window_s"][0] >= 9.99 and fit["window_s"][1] <= 10.18

@@ -117,9 +117,12 @@ def test_parameter_file_refuses_unknown_or_unphysical_fields(tmp_path, change, m
 
 def test_parameter_file_refuses_other_documents(tmp_path):
     path = tmp_path / "p.json"
-    for text, match in (("[1, 2]", "expected a JSON object"), ("{", "is not JSON"),
-                        ('{"format": "x", "params": {}}', "format must be"),
-                        ('{"format": "vivenv-mr-damper-params/1", "extra": 1}', "unknown entr")):
+    for text, match in (
+        ("[1, 2]", "expected a JSON object"),
+        ("{", "is not JSON"),
+        ('{"format": "x", "params": {}}', "format must be"),
+        ('{"format": "vivenv-mr-damper-params/1", "extra": 1}', "unknown entr"),
+    ):
         path.write_text(text)
         with pytest.raises(ValueError, match=match):
             read_params(path)

@@ -33,8 +33,9 @@ def test_from_physical_matches_from_ratios_for_a_solid_circle():
     mass = 0.3 * rho * A * l
     K = 100 * E * I / l**3
     C = 0.5 * math.sqrt(E * I * rho * A) / l
-    p = SystemParams.from_physical(E=E, I=I, A=A, rho=rho, l=l, D=D, rho_f=rho_f,
-                                   eta_star=5e-3 * E * T, m=mass, K=K, C=C)
+    p = SystemParams.from_physical(
+        E=E, I=I, A=A, rho=rho, l=l, D=D, rho_f=rho_f, eta_star=5e-3 * E * T, m=mass, K=K, C=C
+    )
     q = SystemParams.from_ratios(l_over_D=l / D, mass_ratio=m_star)
     for name in ("mu", "r", "gamma_value", "c_L", "c_D", "Omega_0s", "delta_w", "m_a"):
         assert getattr(p, name) == pytest.approx(getattr(q, name), rel=1e-12), name
@@ -82,8 +83,9 @@ def test_replace_rejects_unknown_fields_and_revalidates():
 
 def test_from_physical_rejects_nonpositive_inputs():
     with pytest.raises(ValueError, match=r"E must be > 0, got -1"):
-        SystemParams.from_physical(E=-1, I=1, A=1, rho=1, l=1, D=1, rho_f=1,
-                                   eta_star=0, m=1, K=1, C=0)
+        SystemParams.from_physical(
+            E=-1, I=1, A=1, rho=1, l=1, D=1, rho_f=1, eta_star=0, m=1, K=1, C=0
+        )
 
 
 def test_presets():

@@ -61,7 +61,9 @@ def test_default_env_keeps_its_box_space_and_observations() -> None:
 def test_physics_fingerprint_is_the_committed_one() -> None:
     from agents.common.fingerprint import physics_fingerprint
 
-    entries = json.loads((ROOT / "agents" / "evaluation" / "tuned_baselines.json").read_text())["entries"]
+    entries = json.loads((ROOT / "agents" / "evaluation" / "tuned_baselines.json").read_text())[
+        "entries"
+    ]
     committed = {str(e["key"]["physics_fingerprint"]) for e in entries}
     assert physics_fingerprint() in committed
 

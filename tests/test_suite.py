@@ -105,7 +105,10 @@ def test_seeds_of_one_configuration_are_pooled(tmp_path, fake_tuning) -> None:
     assert pooled["controllers"] == ["ppo_BeamTMD-v0_s0", "ppo_BeamTMD-v0_s1"]
     # The v0-trained policy runs on its own damper even when the laws use v1's.
     assert comparison.trained_damper(str(runs / "ppo_BeamTMD-v0_s0")) == {
-        "c_min": 0.05, "c_max": 5.0, "damping_map": "linear"}
+        "c_min": 0.05,
+        "c_max": 5.0,
+        "damping_map": "linear",
+    }
 
 
 def test_suite_entries_describe_their_protocol_changes() -> None:
@@ -117,7 +120,8 @@ def test_suite_entries_describe_their_protocol_changes() -> None:
     assert len(by_name) == 24 + len(MODEL_FORM) and by_name["nominal"].describe() == "nominal"
     # The default outputs are untracked (runs/ is git-ignored); results/ only when asked.
     assert evaluate.parse_args(["--suite", "robustness"]).out.as_posix() == (
-        "runs/evaluate/robustness")
+        "runs/evaluate/robustness"
+    )
     assert evaluate.parse_args([]).out.as_posix() == "runs/evaluate/main"
     assert evaluate.parse_args(["--device", "mr"]).out.as_posix() == "runs/evaluate/mr"
     assert evaluate.parse_args(["--out", "results/main"]).out.as_posix() == "results/main"
@@ -145,7 +149,8 @@ def test_model_form_suite_is_the_stated_conditions_in_both_suites() -> None:
     quick = [e for e in suite.quick_suite() if e.name in MODEL_FORM]
     assert quick and all(e.condition.params for e in quick)
     assert evaluate.parse_args(["--suite", "model-form"]).out.as_posix() == (
-        "runs/evaluate/model-form")
+        "runs/evaluate/model-form"
+    )
 
 
 @pytest.mark.parametrize("name", list(MODEL_FORM))
@@ -180,8 +185,10 @@ def test_string_plant_changes_are_checked() -> None:
 
     assert parse_set("wake=uniform") == ("wake", "=", "uniform")
     assert parse_set("nonlinearity = stretching") == ("nonlinearity", "=", "stretching")
-    for text, match in (("wake=x2", "wake: must be one of distributed, uniform"),
-                        ("nonlinearity=midplane", "must be one of local, stretching, none")):
+    for text, match in (
+        ("wake=x2", "wake: must be one of distributed, uniform"),
+        ("nonlinearity=midplane", "must be one of local, stretching, none"),
+    ):
         with pytest.raises(ValueError, match=match):
             parse_set(text)
     for bad in (("wake", "x", 2.0), ("wake", "=", "foo"), ("k", "=", "uniform")):

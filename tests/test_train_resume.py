@@ -98,7 +98,11 @@ def test_resume_without_a_checkpoint_starts_from_the_beginning(tmp_path, monkeyp
     train.run(argv)
     monkeypatch.undo()
     assert sorted(p.name for p in (tmp_path / "r").iterdir()) == [
-        "command.txt", "config.yaml", "seed.txt", "versions.json"]
+        "command.txt",
+        "config.yaml",
+        "seed.txt",
+        "versions.json",
+    ]
     train.run(["--resume", str(tmp_path / "r"), "--no-progress"])
     assert steps_of(tmp_path / "r" / "model.zip") == 256
 
@@ -154,7 +158,9 @@ def test_a_kill_while_writing_a_checkpoint_keeps_the_previous_one(tmp_path) -> N
     env.fail = False
     second = ckpt.save(tmp_path, model, env, {})
     assert sorted(p.name for p in ckpt.checkpoint_root(tmp_path).iterdir()) == [
-        "latest.json", second.name]  # the old checkpoint and the half-written one are gone
+        "latest.json",
+        second.name,
+    ]  # the old checkpoint and the half-written one are gone
 
 
 def test_force_moves_an_interrupted_run_aside(tmp_path, capsys) -> None:
@@ -237,7 +243,8 @@ def test_a_training_process_killed_after_a_checkpoint_resumes_to_the_total(
     if signum == signal.SIGINT:
         assert proc.returncode == 130, err
         assert err.strip().splitlines() == [
-            line for line in err.strip().splitlines() if line.startswith("vivenv-train: ")]
+            line for line in err.strip().splitlines() if line.startswith("vivenv-train: ")
+        ]
         assert f"resume with: python -m agents.train --resume {run}" in err
     else:
         assert proc.returncode == -signal.SIGKILL

@@ -58,8 +58,6 @@ def parse_sets(cls: type, items: Sequence[str] | None) -> dict[str, Any]:
     return out
 
 
-
-
 def _emit(result: dict[str, Any], as_json: bool, lines: list[str]) -> None:
     if as_json:
         print(json.dumps(result))
@@ -217,8 +215,10 @@ def cmd_damper(args: argparse.Namespace) -> None:
     }  # fmt: skip
     lines = [f"{args.device} damper, {units} units: x = {stroke:g} sin({omega:g} t),"
              f" command {command:g} V"]  # fmt: skip
-    lines += [f"{k.replace('_', ' '):>20s}: {res[k]:.6g}" for k in
-              ("peak_force", "force_max", "force_min", "energy_per_cycle", "equivalent_damping")]
+    lines += [
+        f"{k.replace('_', ' '):>20s}: {res[k]:.6g}"
+        for k in ("peak_force", "force_max", "force_min", "energy_per_cycle", "equivalent_damping")
+    ]
     if args.json:
         res.update(time=loop.t.tolist(), displacement=loop.x.tolist(),
                    velocity=loop.velocity.tolist(), force=loop.force.tolist())  # fmt: skip
@@ -279,13 +279,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("damper", help="sinusoidal test of a damper: peak force, energy per cycle")
     sp.add_argument("--device", choices=("mr", "viscous"), default="mr")
-    sp.add_argument("--stroke", type=float,
-                    help="amplitude of x = stroke sin(frequency t): m, or span (--dimensionless)")
-    sp.add_argument("--frequency", type=float,
-                    help="angular frequency: rad/s, or dimensionless (--dimensionless)")
+    sp.add_argument(
+        "--stroke",
+        type=float,
+        help="amplitude of x = stroke sin(frequency t): m, or span (--dimensionless)",
+    )
+    sp.add_argument(
+        "--frequency",
+        type=float,
+        help="angular frequency: rad/s, or dimensionless (--dimensionless)",
+    )
     # dest: "command" is the subcommand's name in main()
-    sp.add_argument("--command", dest="voltage", type=float, default=0.0,
-                    help="constant command, V (mr)")
+    sp.add_argument(
+        "--command", dest="voltage", type=float, default=0.0, help="constant command, V (mr)"
+    )
     sp.add_argument("--damping", type=float, help="viscous coefficient (viscous)")
     sp.add_argument("--dimensionless", action="store_true", help="the beam's units")
     sp.add_argument("--cycles", type=int, default=3, help="periods run; the last is reported")

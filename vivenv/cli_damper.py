@@ -44,8 +44,11 @@ def add_subcommands(damper: argparse.ArgumentParser, parser_class: type) -> None
     sp = sub.add_parser("fit", help="identify the damper's parameters on a measured record")
     _record_options(sp)
     sp.add_argument("--out", required=True, help="parameter file to write (JSON)")
-    sp.add_argument("--fit-lags", action="store_true",
-                    help="fit the two delays too (--lag, --command-lag: their start)")
+    sp.add_argument(
+        "--fit-lags",
+        action="store_true",
+        help="fit the two delays too (--lag, --command-lag: their start)",
+    )
     sp.add_argument("--lag", type=float, default=0.0, help="displacement channel delay [s]")
     sp.add_argument("--command-lag", type=float, default=0.0, help="dead time [s]")
     sp.add_argument("--start", help="parameter file or packaged name to start from "
@@ -67,11 +70,18 @@ def _record_options(sp: argparse.ArgumentParser) -> None:
     for key, col in DEFAULT_COLUMNS.items():
         extra = " ('none': from the displacement)" if key == "velocity" else ""
         sp.add_argument(f"--{key}-col", default=col, help=f"{key} column{extra}")
-    sp.add_argument("--length-unit", choices=("m", "cm", "mm"),
-                    help="unit of displacement and velocity (default: from the column name)")
+    sp.add_argument(
+        "--length-unit",
+        choices=("m", "cm", "mm"),
+        help="unit of displacement and velocity (default: from the column name)",
+    )
     sp.add_argument("--force-unit", choices=("N", "kN"), help="default: from the column name")
-    sp.add_argument("--time-grid", choices=TIME_GRIDS, default="auto",
-                    help="even grid for rounded time stamps (mr_replay.uniform_time)")
+    sp.add_argument(
+        "--time-grid",
+        choices=TIME_GRIDS,
+        default="auto",
+        help="even grid for rounded time stamps (mr_replay.uniform_time)",
+    )
     sp.add_argument("--json", action="store_true", help="machine-readable output")
 
 
@@ -202,8 +212,14 @@ def write_replay(out: Path, rec, force: np.ndarray, plot, res: dict[str, Any]) -
     out.mkdir(parents=True, exist_ok=True)
     csv = out / "replay_force.csv"
     table = np.column_stack([rec.t, rec.x, rec.xd, rec.f, force])
-    np.savetxt(csv, table, delimiter=",", fmt="%.9g", comments="",
-               header="time_s,displacement_m,velocity_m_per_s,measured_force_N,model_force_N")
+    np.savetxt(
+        csv,
+        table,
+        delimiter=",",
+        fmt="%.9g",
+        comments="",
+        header="time_s,displacement_m,velocity_m_per_s,measured_force_N,model_force_N",
+    )
     written = [csv]
     try:
         written.append(plot_replay(out / "replay.png", rec, force, plot, res))

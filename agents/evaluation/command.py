@@ -175,8 +175,13 @@ class EvaluateArgs:
 def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
     d = EvaluateArgs()
     p = OneLineParser(prog="vivenv-evaluate", description=__doc__.split("\n")[0])
-    p.add_argument("--controllers", "-c", nargs="+", default=[],
-                   help=f"names ({', '.join(registry.names())}) or run directories")
+    p.add_argument(
+        "--controllers",
+        "-c",
+        nargs="+",
+        default=[],
+        help=f"names ({', '.join(registry.names())}) or run directories",
+    )
     p.add_argument("--speeds", type=checked(parse_speeds), default=d.speeds,
                    help="lo:hi:n or u1,u2,...")  # fmt: skip
     p.add_argument("--episodes", type=int_type(1, MAX_EPISODES), default=d.episodes,
@@ -189,9 +194,13 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
                    help="control steps per episode")  # fmt: skip
     p.add_argument("--skip", type=int_type(0, MAX_N_STEPS), default=d.skip,
                    help="leading steps discarded")  # fmt: skip
-    p.add_argument("--out", type=Path, default=d.out,
-                   help=f"output folder (default {DEFAULT_OUT_ROOT}/main, or .../SUITE; "
-                   "--out results/main rewrites the committed results)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=d.out,
+        help=f"output folder (default {DEFAULT_OUT_ROOT}/main, or .../SUITE; "
+        "--out results/main rewrites the committed results)",
+    )
     p.add_argument("--tuning-cache", type=Path, default=d.tuning_cache,
                    help="writable JSON cache of the tuned baselines (default: the user's "
                    "cache folder; $VIVENV_CACHE_DIR overrides it)")  # fmt: skip
@@ -203,24 +212,41 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
                    help="sensor-noise std in observation units (eta_ref for eta)")  # fmt: skip
     p.add_argument("--lag", type=float_type(0.0, 1.0e3), default=d.lag,
                    help="actuator lag time constant")  # fmt: skip
-    p.add_argument("--ramp", type=checked(parse_ramp), default=d.ramp, metavar="LO:HI:DURATION",
-                   help="flow ramp up to HI and back to LO, DURATION time units each way")
+    p.add_argument(
+        "--ramp",
+        type=checked(parse_ramp),
+        default=d.ramp,
+        metavar="LO:HI:DURATION",
+        help="flow ramp up to HI and back to LO, DURATION time units each way",
+    )
     p.add_argument("--turbulence", type=float_type(0.0, 1.0), default=d.turbulence,
                    help="turbulence intensity (OU process, unit variance)")  # fmt: skip
     p.add_argument("--turbulence-time", type=float_type(1e-3, 1e3), default=d.turbulence_time,
                    help="correlation time of the turbulence")  # fmt: skip
-    p.add_argument("--retune", action="store_true",
-                   help="also tune the baselines on the evaluated condition (oracle)")
+    p.add_argument(
+        "--retune",
+        action="store_true",
+        help="also tune the baselines on the evaluated condition (oracle)",
+    )
     p.add_argument("--suite", choices=SUITES, help="run a fixed suite of conditions")
     p.add_argument("--quick", action="store_true", help="with --suite: the small version")
-    p.add_argument("--damper", choices=sorted(DAMPERS),
-                   help="semi-active damper of the classical laws (default v0; v1 with --suite)")
+    p.add_argument(
+        "--damper",
+        choices=sorted(DAMPERS),
+        help="semi-active damper of the classical laws (default v0; v1 with --suite)",
+    )
     p.add_argument("--device", choices=DEVICES, default=d.device,
                    help="mr: the MR damper's laws beside their viscous counterparts")  # fmt: skip
-    p.add_argument("--baseline", default=d.baseline,
-                   help="controller of the probability of improvement (default best-passive)")
-    p.add_argument("--stiffness-passive", action="store_true",
-                   help="the variable-spring controllers on the energy-feasible spring")
+    p.add_argument(
+        "--baseline",
+        default=d.baseline,
+        help="controller of the probability of improvement (default best-passive)",
+    )
+    p.add_argument(
+        "--stiffness-passive",
+        action="store_true",
+        help="the variable-spring controllers on the energy-feasible spring",
+    )
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     args = EvaluateArgs(**vars(p.parse_args(argv)))
     if args.quick and args.suite is None:
@@ -241,8 +267,10 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
         raise UsageError(f"argument --skip: must be < --n-steps ({args.n_steps}), got {args.skip}")
     copies = len(args.speeds) * args.episodes
     if copies > MAX_SPEEDS:
-        raise UsageError(f"arguments --speeds/--episodes: {len(args.speeds)} speeds x "
-                         f"{args.episodes} episodes = {copies} copies, at most {MAX_SPEEDS}")
+        raise UsageError(
+            f"arguments --speeds/--episodes: {len(args.speeds)} speeds x "
+            f"{args.episodes} episodes = {copies} copies, at most {MAX_SPEEDS}"
+        )
     if args.device == "mr" and args.suite is not None:
         raise UsageError("argument --device: mr is not available with --suite")
     if args.out is None:

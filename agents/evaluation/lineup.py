@@ -33,8 +33,11 @@ def default_controllers(references: bool = True, device: str = "viscous") -> lis
     with ``device="mr"``, ``mr_controllers()``."""
     if device == "mr":
         return mr_controllers()
-    names = [s.name for s in registry.specs("viscous")
-             if s.in_default and (references or not s.reference)]
+    names = [
+        s.name
+        for s in registry.specs("viscous")
+        if s.in_default and (references or not s.reference)
+    ]
     for policy in COMMITTED_POLICIES:
         if (policy / "model.zip").is_file():
             names.append(str(policy))

@@ -24,6 +24,7 @@ from .conditions import BatchConditions, Condition
 #: beam carrying the absorber (the absorber splits and displaces lock-in).
 DEFAULT_SPEEDS = tuple(float(u) for u in np.round(np.linspace(0.5, 1.6, 12), 6))
 
+
 @dataclass(frozen=True)
 class EvalSettings:
     """How a controller is evaluated.
@@ -277,8 +278,9 @@ def _rows(settings: EvalSettings, acc: _Accumulator, dt: float) -> list[dict[str
                 "force_rms": float(force_rms[s].mean()),
                 "supplied_energy": float(acc.supplied[s].mean()),
                 "failed": int((~acc.alive[s]).sum()),
-                "rms_episodes": [float(x) if a else math.inf
-                                 for x, a in zip(rms[s], acc.alive[s], strict=True)],
+                "rms_episodes": [
+                    float(x) if a else math.inf for x, a in zip(rms[s], acc.alive[s], strict=True)
+                ],
             }
         )
     return rows

@@ -136,8 +136,13 @@ def summary(
     """
     arrays = _tasks(method)
     lo, hi = stratified_bootstrap_ci(method, seed=seed, n_resamples=n_resamples)
-    out: dict[str, Any] = {"iqm": iqm(np.concatenate(arrays)), "ci_low": lo, "ci_high": hi,
-                           "n_tasks": len(arrays), "n_scores": int(sum(a.size for a in arrays))}
+    out: dict[str, Any] = {
+        "iqm": iqm(np.concatenate(arrays)),
+        "ci_low": lo,
+        "ci_high": hi,
+        "n_tasks": len(arrays),
+        "n_scores": int(sum(a.size for a in arrays)),
+    }
     if baseline is not None:
         keys = list(method)
         out["prob_improvement"] = probability_of_improvement(method, baseline)

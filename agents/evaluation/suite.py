@@ -96,8 +96,12 @@ def robustness_suite() -> list[SuiteEntry]:
     entries += [SuiteEntry(f"turbulence {i:g}", Condition(turbulence=i)) for i in (0.05, 0.15)]
     entries += [
         SuiteEntry("long episodes", overrides={"n_steps": LONG_STEPS}),
-        SuiteEntry("combined", Condition(params=(("beta", "=", 0.2), ("k", "x", 0.9)),
-                                         noise=0.1, lag=0.125, turbulence=0.05)),  # fmt: skip
+        SuiteEntry(
+            "combined",
+            Condition(
+                params=(("beta", "=", 0.2), ("k", "x", 0.9)), noise=0.1, lag=0.125, turbulence=0.05
+            ),
+        ),  # fmt: skip
     ]
     return entries + model_form_suite()
 
@@ -118,8 +122,10 @@ def model_form_suite() -> list[SuiteEntry]:
                                  ("St", "Omega_0s", (0.75, 1.25)),
                                  ("C_D", "c_D", (0.5, 1.5))):  # fmt: skip
         out += [SuiteEntry(f"{label} x{f:g}", _p(name, "x", f)) for f in factors]
-    out += [SuiteEntry("one wake oscillator", _p("wake", "=", "uniform")),
-            SuiteEntry("mid-plane stretching", _p("nonlinearity", "=", "stretching"))]
+    out += [
+        SuiteEntry("one wake oscillator", _p("wake", "=", "uniform")),
+        SuiteEntry("mid-plane stretching", _p("nonlinearity", "=", "stretching")),
+    ]
     return out
 
 
@@ -135,16 +141,21 @@ def quick_suite() -> list[SuiteEntry]:
         SuiteEntry("ramp 0.8:1.3", Condition(ramp=(0.8, 1.3, 0.5)), {"n_steps": 60}),
         SuiteEntry("turbulence 0.15", Condition(turbulence=0.15)),
         SuiteEntry("long episodes", overrides={"n_steps": 80}),
-        SuiteEntry("combined", Condition(params=(("beta", "=", 0.2),), noise=0.1, lag=0.125,
-                                         turbulence=0.05)),  # fmt: skip
+        SuiteEntry(
+            "combined",
+            Condition(params=(("beta", "=", 0.2),), noise=0.1, lag=0.125, turbulence=0.05),
+        ),  # fmt: skip
         SuiteEntry("one wake oscillator", _p("wake", "=", "uniform")),
     ]
 
 
 def quick_model_form_suite() -> list[SuiteEntry]:
     """A small ``--suite model-form --quick``: nominal, one coefficient, one model form."""
-    return [SuiteEntry("nominal"), SuiteEntry("A x2", _p("delta_w", "x", 2.0)),
-            SuiteEntry("mid-plane stretching", _p("nonlinearity", "=", "stretching"))]
+    return [
+        SuiteEntry("nominal"),
+        SuiteEntry("A x2", _p("delta_w", "x", 2.0)),
+        SuiteEntry("mid-plane stretching", _p("nonlinearity", "=", "stretching")),
+    ]
 
 
 #: The designs the suite's controllers are tuned on.
@@ -234,8 +245,12 @@ def run_suite(args: Any) -> dict[str, Any]:
     tuned = load_or_optimise(design, cache=cache)
     groups = {label: [ready[r].name for r in runs]
               for label, runs in group_runs(names).items()}  # fmt: skip
-    report: dict[str, Any] = {"suite": args.suite + (" (quick)" if args.quick else ""),
-                              "design": design.to_dict(), "tuned": tuned, "conditions": {}}
+    report: dict[str, Any] = {
+        "suite": args.suite + (" (quick)" if args.quick else ""),
+        "design": design.to_dict(),
+        "tuned": tuned,
+        "conditions": {},
+    }
     n_res = 200 if args.quick else 1000
     for entry in suite:
         s = entry.settings(design)
@@ -245,8 +260,9 @@ def run_suite(args: Any) -> dict[str, Any]:
             "description": entry.describe(),
             "settings": s.to_dict(),
             "controllers": part["controllers"],
-            "statistics": report_statistics(part["controllers"], groups, args.baseline,
-                                               args.seed, n_res),  # fmt: skip
+            "statistics": report_statistics(
+                part["controllers"], groups, args.baseline, args.seed, n_res
+            ),  # fmt: skip
         }
     report["statistics"] = suite_statistics(report, groups, args.baseline, args.seed, n_res)
     files = write_suite(report, args.out, args.plot)
@@ -273,6 +289,11 @@ def suite_statistics(
         return out
 
     base = scores([baseline])
-    return {label: {**stats.summary(scores(names), base, seed, n), "baseline": baseline,
-                    "controllers": names}  # fmt: skip
-            for label, names in entries_.items()}
+    return {
+        label: {
+            **stats.summary(scores(names), base, seed, n),
+            "baseline": baseline,
+            "controllers": names,
+        }  # fmt: skip
+        for label, names in entries_.items()
+    }

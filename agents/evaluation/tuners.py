@@ -162,6 +162,7 @@ def scheduled_angle(dev: SystemParams, s: EvalSettings, done: dict[str, Any]) ->
     return {"speeds": speeds, "angle": angle.tolist(), "rms": rms.tolist(),
             "mean_rms": float(np.mean(rms))}  # fmt: skip
 
+
 groundhook_velocity_gain = _gain(lambda d, g: Groundhook("velocity", True, d, g))
 groundhook_displacement_gain = _gain(lambda d, g: Groundhook("displacement", True, d, g))
 velocity_feedback_gain = _gain(lambda d, g: VelocityFeedback(d, g))
@@ -242,6 +243,7 @@ def retuning_kc(dev: SystemParams, s: Any, done: dict[str, Any]) -> dict[str, An
         r0, a0, val = math.exp(float(res.x[0])), float(res.x[1]), float(res.fun)
     return {"ratio": r0, "angle": a0, "window": WINDOW, "mean_rms": val}
 
+
 #: Scans of the feasible-spring laws (``agents.control.resetting``).
 RESET_K0 = (8.0, 12.0, 18.0, 27.0, 40.0)
 RESET_DEPTHS = (0.3, 0.6, 0.9)
@@ -301,6 +303,7 @@ def _mr_gain(signal: str) -> Callable[..., dict[str, Any]]:
         return MRGroundhook(signal, True, dev, g)
 
     return _gain(make)
+
 
 mr_groundhook_velocity_gain = _mr_gain("velocity")
 mr_groundhook_displacement_gain = _mr_gain("displacement")

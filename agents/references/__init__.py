@@ -19,17 +19,39 @@ from ..registry import ControllerSpec, register
 WARM_START_LAW = "groundhook-hybrid-scheduled"
 
 for _kind in ("optimal", "mpc"):
-    register(ControllerSpec(_kind, "agents.references.optimal:build", {"kind": _kind},
-                            needs_tuning=True, constants_of=WARM_START_LAW, reference=True))
+    register(
+        ControllerSpec(
+            _kind,
+            "agents.references.optimal:build",
+            {"kind": _kind},
+            needs_tuning=True,
+            constants_of=WARM_START_LAW,
+            reference=True,
+        )
+    )
 del _kind
 # Deployable in principle (the model, an estimate of the state): not a reference. Not in
 # the main job: it filters and plans every step of every episode (about 4 CPU-min on the
 # nominal grid); results/observer holds its evaluation.
-register(ControllerSpec("mpc-observer", "agents.references.mpc_observer:build",
-                        needs_tuning=True, constants_of=WARM_START_LAW, in_default=False))
+register(
+    ControllerSpec(
+        "mpc-observer",
+        "agents.references.mpc_observer:build",
+        needs_tuning=True,
+        constants_of=WARM_START_LAW,
+        in_default=False,
+    )
+)
 # L-BFGS-B over the whole history, started from the law, optimal and mpc (their caches).
 # Not in the main job until its histories are committed: the default budget costs about
 # 30 CPU-min on the nominal grid (docs/optimality.md); run it by name.
-register(ControllerSpec("optimal-gradient", "agents.references.gradient:build",
-                        needs_tuning=True, constants_of=WARM_START_LAW, reference=True,
-                        in_default=False))
+register(
+    ControllerSpec(
+        "optimal-gradient",
+        "agents.references.gradient:build",
+        needs_tuning=True,
+        constants_of=WARM_START_LAW,
+        reference=True,
+        in_default=False,
+    )
+)

@@ -45,7 +45,6 @@ class MPCSettings:
             raise ValueError(f"sigma must be a positive number, got {self.sigma!r}")
 
 
-
 class MPC(Reference):
     """``mpc``: receding-horizon sampling control on the true model (module docstring)."""
 

@@ -63,7 +63,6 @@ class OptimalSettings:
             raise ValueError(f"sigmas must be positive numbers, got {self.sigmas!r}")
 
 
-
 class Optimal(Reference):
     """``optimal``: the damping history optimised offline per episode (module docstring)."""
 

@@ -303,8 +303,6 @@ def command_line(args: TrainArgs, run_name: str) -> str:
     return shlex.join(parts)
 
 
-
-
 def train(
     cfg: dict[str, Any], run_dir: Path, progress_bar: bool = True, *, resume: bool = False
 ) -> Path:
@@ -347,8 +345,11 @@ def parse_args(argv: list[str] | None = None) -> TrainArgs:
     p.add_argument("--resume", type=Path, metavar="RUN_DIR",
                    help="continue this run from its last checkpoint")  # fmt: skip
     p.add_argument("--no-progress", dest="progress_bar", action="store_false")
-    p.add_argument("--force", action="store_true",
-                   help="move an existing non-empty run directory aside (nothing is deleted)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="move an existing non-empty run directory aside (nothing is deleted)",
+    )
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     args = TrainArgs(**vars(p.parse_args(argv)))
     if args.seeds is not None:

@@ -123,9 +123,7 @@ class MRDamperParams:
         branch then computes exactly what its rising branch does.
         """
         eta_fall = self.eta if self.eta_fall is None else self.eta_fall
-        return tuple(float(getattr(self, name)) for name in KERNEL_FIELDS[:-1]) + (
-            float(eta_fall),
-        )
+        return tuple(float(getattr(self, name)) for name in KERNEL_FIELDS[:-1]) + (float(eta_fall),)
 
     def coefficients(self, u: float) -> tuple[float, float, float]:
         """``(alpha, c0, c1)`` at filtered command ``u``."""

@@ -273,10 +273,6 @@ def _check_options(options: dict[str, Any]) -> None:
         )
 
 
-
-
-
-
 def _validate(p: SystemParams) -> None:
     for name in ("mu", "r", "c_L", "c_D", "lam", "delta_w", "k", "c", "m_a"):
         V.nonnegative(name, getattr(p, name))
