@@ -20,7 +20,13 @@ DEFAULT_POLICY = POLICY_DIR / "ppo-semi-active"
 #: The best semi-active policy (issue 17: residual PPO around groundhook-hybrid-scheduled).
 BEST_POLICY = POLICY_DIR / "best-semi-active"
 #: Every committed policy the default evaluation includes (semi-active, active, variable k).
-COMMITTED_POLICIES = (BEST_POLICY, DEFAULT_POLICY, POLICY_DIR / "ppo-active", POLICY_DIR / "ppo-kc")
+COMMITTED_POLICIES = (
+    BEST_POLICY,
+    DEFAULT_POLICY,
+    POLICY_DIR / "ppo-active",
+    POLICY_DIR / "ppo-kc",
+    POLICY_DIR / "ppo-kc-passive",  # the energy-feasible spring (stiffness_passive=True)
+)
 #: The committed policies trained on the MR damper (``--device mr``), and the viscous
 #: policy each is the counterpart of in the two-device table.
 MR_POLICIES = {POLICY_DIR / "ppo-mr": DEFAULT_POLICY, POLICY_DIR / "sac-mr": None}
