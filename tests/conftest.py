@@ -1,4 +1,4 @@
-"""Suite-wide settings: a headless matplotlib, compiled kernels before the tests, Ray apart.
+"""Suite-wide settings: headless plots, one OpenMP thread, kernels compiled first, Ray apart.
 
 The suite runs on every core through pytest-xdist (``-n logical --dist
 loadgroup`` in ``pyproject.toml``; ``-n 0`` runs it in one process). Each
@@ -9,6 +9,13 @@ compiles each family once, the families split over the cores
 (``tests/_warmup.py``), and the workers load them. The warm-up is skipped
 when the sources are unchanged since the last one, when the run names test
 files, and with ``VIVENV_TEST_WARMUP=0``.
+
+A test that starts Ray (a local instance, or the two-node cluster of
+``tests/_raycluster.py``) carries ``@pytest.mark.xdist_group("ray")``: one
+worker runs all of them, one after another, as a serial run would, so that
+two Ray instances never start side by side (``ray.init`` without an address
+may join a cluster it finds on the machine, and the cluster tests count the
+nodes and CPUs their trials ran on).
 """
 
 from __future__ import annotations
@@ -22,23 +29,18 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One OpenMP thread per process (torch's and the BLAS's; numba keeps its own
+# NUMBA_NUM_THREADS): the workers already fill the cores, and a tiny network's
+# forward pass on two spinning threads ran 6x slower on the loaded machine
+# (the zoo test: 68 CPU-seconds with them, 10 without). Set before torch loads;
+# the subprocesses the tests start inherit it.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 REPO = Path(__file__).resolve().parents[1]
-#: Test modules that start Ray (local instances and a two-node cluster on
-#: 127.0.0.1). One worker runs all of them, one after another, as a serial
-#: run would: ``ray.init`` without an address joins the latest cluster that
-#: ``ray start`` left on the machine, so two workers' instances could meet.
-RAY_MODULES = frozenset({"test_cluster.py", "test_tune.py"})
 WARMUP = Path(__file__).with_name("_warmup.py")
 #: What the warm-up compiled from: it reruns when one of these changes.
 WARMUP_SOURCES = ("vivenv", "agents/common")
 STAMP = Path(__file__).with_name("__pycache__") / "vivenv_warmup.stamp"
-
-
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    for item in items:
-        if item.path.name in RAY_MODULES:
-            item.add_marker(pytest.mark.xdist_group("ray"))
 
 
 def pytest_configure(config: pytest.Config) -> None:

@@ -22,6 +22,7 @@ from vivenv import SystemParams
 from vivenv.sweep import code_path, parallel_map, steady_batch, steady_many
 
 ray = pytest.importorskip("ray")
+pytestmark = pytest.mark.xdist_group("ray")  # one worker runs every Ray test: tests/conftest.py
 from _raycluster import alive_nodes, local_cluster, loopback_driver, wait_for_nodes  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

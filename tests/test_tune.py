@@ -64,6 +64,7 @@ def test_zoo_trains_sac_on_the_registered_env(tmp_path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # starts Ray: tests/conftest.py
 def test_local_search_prunes_and_writes_the_best_config(tmp_path, capsys) -> None:
     pytest.importorskip("ray")
     out = tmp_path / "search"
@@ -97,6 +98,7 @@ def beam_tmd(env_config: dict):
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # starts Ray: tests/conftest.py
 def test_rllib_builds_the_env_in_its_workers() -> None:
     # ray[rllib] pins an older gymnasium than this project's, so the cluster
     # extra leaves it out; where it is installed, the documented recipe works.
@@ -125,6 +127,7 @@ def test_rllib_builds_the_env_in_its_workers() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.xdist_group("ray")  # starts Ray: tests/conftest.py
 def test_a_trial_is_the_run_its_command_reproduces(tmp_path, capsys) -> None:
     import shlex
 
