@@ -111,6 +111,27 @@ def test_interrupt_keeps_the_best_so_far(law, episodes) -> None:
     assert np.all(r.cost <= r.start_cost.min(axis=1))
 
 
+def test_a_killed_run_resumes_bit_for_bit(law, episodes, tmp_path: Path) -> None:
+    """The journal's answers are replayed: the resumed run is the uninterrupted one."""
+    venv, states = episodes
+    whole = optimise_gradient(states, venv, law, TINY, FAST)
+    path = tmp_path / "journal.npz"
+    lines: list[str] = []
+
+    def stop_after_three(line: str) -> None:
+        lines.append(line)
+        if len(lines) == 3:
+            raise KeyboardInterrupt
+
+    cut = optimise_gradient(states, venv, law, TINY, FAST, None, stop_after_three, path)
+    assert cut.interrupted and path.is_file()
+    resumed = optimise_gradient(states, venv, law, TINY, FAST, None, lines.append, path)
+    assert "resuming from" in lines[3] and "(6 evaluations)" in lines[3]  # 3 batches of 2
+    assert np.array_equal(resumed.history, whole.history)
+    assert np.array_equal(resumed.cost, whole.cost) and resumed.values == whole.values
+    assert resumed.env_steps < whole.env_steps
+
+
 def test_replay_equals_the_optimised_cost_and_hits_the_cache(law, tmp_path: Path) -> None:
     """The evaluated RMS is the optimiser's window cost; a second evaluation replays it."""
     settings = EvalSettings(speeds=(0.8,), episodes=1, warmup=2.0, n_steps=40, skip=20)
@@ -130,6 +151,7 @@ def test_replay_equals_the_optimised_cost_and_hits_the_cache(law, tmp_path: Path
     assert len(entry) == 1 and entry[0]["window_cost"] == [cost]
     again = OptimalGradient(law, FAST, ReferenceCache(path, read_only=()), optimal, mpc)
     assert rollout(again, settings) == [row] and again.result is None
+    assert not list(tmp_path.glob("optimal-gradient-journal-*"))  # removed once cached
 
 
 @pytest.mark.parametrize(

@@ -21,15 +21,20 @@ history evaluated is kept, so the result is never worse than the best
 start (with ``optimal`` among the starts, never worse than ``optimal``).
 It is replayed open loop and the model is exact: the evaluated episode is
 the optimised one bit for bit. Ctrl-C ends the search and keeps the best
-history so far (not cached).
+history so far (not cached); every run keeps a journal of its evaluations
+beside the cache, so a killed or interrupted run resumes where it stopped,
+bit for bit.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
+import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,7 +44,7 @@ from ..control.base import Controller
 from . import WARM_START_LAW
 from .base import Reference, _check_int, run_offline
 from .cache import ReferenceCache
-from .lockstep import Lockstep, WindowCost
+from .lockstep import Lockstep, WindowCost, load_journal, save_journal
 from .planning import Planner, window_weight
 
 #: Bump when the search code here changes its results (part of the cache key).
@@ -179,18 +184,21 @@ class OptimalGradient(Reference):
         given = {
             r.name: run_offline(r, states, self.venv, self.settings) for r in self._start_refs()
         }
+        key = self.cache_key(states)
+        journal = None if self.cache is None else journal_path(self.cache.path, key)
         self.result = optimise_gradient(
-            states, self.venv, self.law, self.settings, self.options, given, self.log
+            states, self.venv, self.law, self.settings, self.options, given, self.log, journal
         )
         self.history = self.result.history
         self.elapsed = time.perf_counter() - t0
         if self.result.interrupted:
             if self.log is not None:
-                self.log(
-                    "optimal-gradient: interrupted; using the best histories so far (not cached)"
-                )
+                self.log("optimal-gradient: interrupted; using the best histories so far "
+                         f"(not cached; the next run resumes from {journal})")  # fmt: skip
         elif self.cache is not None:
-            self.cache.put(self.cache_key(states), self.history, self.result.cost)
+            self.cache.put(key, self.history, self.result.cost)
+            if journal is not None:
+                journal.unlink(missing_ok=True)
         return self.history[:, 0]
 
     def describe(self) -> dict[str, Any]:
@@ -199,6 +207,12 @@ class OptimalGradient(Reference):
         out["starts"] = {r.name: r.describe() for r in self._start_refs()}
         out.pop("mpc", None)
         return out
+
+
+def journal_path(cache_file: Path, key: dict[str, Any]) -> Path:
+    """Where the run of cache ``key`` keeps its journal: beside the cache file."""
+    digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
+    return cache_file.with_name(f"optimal-gradient-journal-{digest}.npz")
 
 
 def law_history(
@@ -238,6 +252,7 @@ def optimise_gradient(
     o: GradientSettings,
     starts: dict[str, np.ndarray] | None = None,
     log: Callable[[str], None] | None = None,
+    journal: Path | None = None,
 ) -> GradientResult:
     """Optimise the history of every episode of ``states`` (module docstring).
 
@@ -256,6 +271,9 @@ def optimise_gradient(
         Further starting histories (e.g. ``optimal``'s, ``mpc``'s).
     log : callable, optional
         Receives one progress line per batch of evaluations.
+    journal : Path, optional
+        Written after every batch (``lockstep.save_journal``); if it exists and
+        fits, the run resumes from it, bit for bit (the caller deletes it).
     """
     t_begin = time.perf_counter()
     n, E = settings.n_steps, len(states)
@@ -273,7 +291,14 @@ def optimise_gradient(
         f, g = wc.value_and_grad([at_start[p] for p in go], x)
         return f + prefix[go], g
 
+    replay = None if journal is None else load_journal(journal, E * S, n - start)
+    if replay is not None and log is not None:
+        done = sum(len(j) for j in replay)
+        log(f"optimal-gradient: resuming from {journal} ({done} evaluations)")
+
     def report(ls: Lockstep) -> None:
+        if journal is not None and ls.used.sum() > ls.replayed:  # a batch not replayed
+            save_journal(journal, ls.journal)
         if log is None:
             return
         best = ls.best.reshape(E, S).min(axis=1)
@@ -295,6 +320,7 @@ def optimise_gradient(
             o.memory,
             report,
             unit=o.first_step,
+            replay=replay,
         ).run()
     finally:
         wc.close()

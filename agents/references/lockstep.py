@@ -16,13 +16,18 @@ The machinery of ``agents.references.gradient`` (``optimal-gradient``):
   thread) has gathered the points every running problem asks for and
   evaluated them together in one ``WindowCost`` batch. Results do not depend
   on the batching (every copy is simulated on its own), so the search is
-  deterministic.
+  deterministic. Its ``journal`` (every point evaluated, per search, with its
+  cost and gradient; ``save_journal`` / ``load_journal``) lets a killed run
+  resume bit for bit: the journal's answers are replayed to the searches.
 """
 
 from __future__ import annotations
 
+import os
 import threading
+import zipfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -162,6 +167,12 @@ class Lockstep:
     progress : callable, optional
         Called after every batch with this object (``used``, ``best``, ``batches``,
         and ``trail``: the best costs and counts after every batch).
+    replay : list of list of (x, f, g), optional
+        A ``journal`` of an earlier run of the same problems (per search, every
+        point evaluated with its cost and gradient): its answers are given
+        again, without evaluating, while the searches ask the same points, so
+        a resumed run is the uninterrupted one bit for bit. A point that differs
+        from the journal's raises RuntimeError.
     """
 
     def __init__(
@@ -174,6 +185,7 @@ class Lockstep:
         memory: int = 10,
         progress: Callable[[Lockstep], None] | None = None,
         unit: float = 1.0,
+        replay: list[list[tuple[np.ndarray, float, np.ndarray]]] | None = None,
     ) -> None:
         self.P = len(x0)
         self.best_x = np.asarray(x0, np.float32).copy()
@@ -181,7 +193,11 @@ class Lockstep:
         self.scale = np.asarray(scale, float)
         self.evaluate, self.limit, self.memory, self.progress = evaluate, limit, memory, progress
         self.unit = float(unit)
-        self.values: list[list[float]] = [[] for _ in range(self.P)]  # every cost evaluated
+        self.journal: list[list[tuple[np.ndarray, float, np.ndarray]]] = [
+            [] for _ in range(self.P)
+        ]  # every point evaluated, per search, with its cost and gradient
+        self.replay = replay
+        self.replayed = 0  # evaluations answered from ``replay``
         self.used = np.zeros(self.P, int)
         self.batches = 0
         self.searches = 0  # searches evaluated in the last batch
@@ -297,10 +313,10 @@ class Lockstep:
         if not go:
             return out
         x = np.stack([asks[p] for p in go]).astype(np.float32)
-        f, g = self.evaluate(go, x)
+        f, g = self._answers_for(go, x)
         for q, p in enumerate(go):
             self.used[p] += 1
-            self.values[p].append(float(f[q]))
+            self.journal[p].append((x[q], float(f[q]), g[q]))
             if f[q] < self.best[p]:
                 self.best[p], self.best_x[p] = f[q], x[q]
             out[p] = _scaled(f[q], g[q], self.scale[p])
@@ -310,6 +326,29 @@ class Lockstep:
         if self.progress is not None:
             self.progress(self)
         return out
+
+    def _answers_for(self, go: list[int], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Costs and gradients at ``x``: from ``replay`` where it has them, else evaluated."""
+        f, g = np.empty(len(go)), np.empty(x.shape)
+        live = []
+        for q, p in enumerate(go):
+            k = self.used[p]
+            if self.replay is None or k >= len(self.replay[p]):
+                live.append(q)
+                continue
+            xr, f[q], g[q] = self.replay[p][k]
+            if not np.array_equal(xr, x[q]):
+                raise RuntimeError(f"search {p} asks another point than the journal's "
+                                   f"at its evaluation {k + 1}")  # fmt: skip
+            self.replayed += 1
+        if live:
+            f[live], g[live] = self.evaluate([go[q] for q in live], x[live])
+        return f, g
+
+    @property
+    def values(self) -> list[list[float]]:
+        """Every cost evaluated, per search."""
+        return [[f for _, f, _ in j] for j in self.journal]
 
 
 #: Scaled cost returned for a failed history (stroke limit, divergence): far above
@@ -321,3 +360,37 @@ def _scaled(f: float, g: np.ndarray, scale: float) -> tuple[float, np.ndarray]:
     if not np.isfinite(f):
         return FAILED, np.zeros_like(g)
     return float(f / scale), np.where(np.isfinite(g), g / scale, 0.0)
+
+
+Journal = list[list[tuple[np.ndarray, float, np.ndarray]]]
+
+
+def save_journal(path: Path, journal: Journal) -> None:
+    """Write ``Lockstep.journal`` to ``path`` (npz, atomically: a kill leaves the old one)."""
+    arrays: dict[str, np.ndarray] = {"searches": np.array(len(journal))}
+    for p, j in enumerate(journal):
+        arrays[f"x{p}"] = np.array([x for x, _, _ in j], np.float32)
+        arrays[f"f{p}"] = np.array([f for _, f, _ in j], float)
+        arrays[f"g{p}"] = np.array([g for _, _, g in j], float)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, path)
+
+
+def load_journal(path: Path, searches: int, T: int) -> Journal | None:
+    """The journal in ``path`` if it has ``searches`` searches of ``T`` actions, else None."""
+    try:
+        with np.load(path) as z:
+            if int(z["searches"]) != searches:
+                return None
+            out: Journal = []
+            for p in range(searches):
+                x, f, g = z[f"x{p}"], z[f"f{p}"], z[f"g{p}"]
+                if len(x) and (x.shape[1] != T or g.shape != x.shape or len(f) != len(x)):
+                    return None
+                out.append([(x[k], float(f[k]), g[k]) for k in range(len(x))])
+            return out
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
