@@ -66,6 +66,18 @@ def states_digest(states: list[dict[str, Any]]) -> str:
     return h.hexdigest()
 
 
+#: Env options added after histories were cached, at the value that leaves the plant as it was:
+#: an env at that value is the env the entry was computed on, so the key leaves them out
+#: (the committed histories stay valid; any other value is part of the key).
+NEUTRAL_ENV_OPTIONS = {"stiffness_passive": False, "mr_params": None, "mr_model": None}
+
+
+def _env_key(env: dict[str, Any]) -> dict[str, Any]:
+    """``env`` without the options of ``NEUTRAL_ENV_OPTIONS`` that sit at their neutral value."""
+    return {k: v for k, v in env.items()
+            if not (k in NEUTRAL_ENV_OPTIONS and v == NEUTRAL_ENV_OPTIONS[k])}  # fmt: skip
+
+
 class ReferenceCache:
     """Read ``read_only`` files, then ``path``; write to ``path`` only.
 
@@ -97,7 +109,7 @@ class ReferenceCache:
             "settings": settings.to_dict(),
             "options": options,
             "law": law,
-            "env": config_kwargs(venv.get_attr("config", [0])[0]),
+            "env": _env_key(config_kwargs(venv.get_attr("config", [0])[0])),
             "initial_states": states_digest(states),
         }
         return json.loads(json.dumps(key, sort_keys=True, default=str))
