@@ -69,6 +69,9 @@ class ControllerSpec:
         A reference on the true model and state (not deployable).
     counterpart : str or None
         For an MR law, the viscous law it is compared with (the two-device table).
+    in_default : bool
+        Whether the default evaluation (``agents.evaluation.lineup``) includes it;
+        False for controllers too slow for the main job (run them by name).
     """
 
     name: str
@@ -81,6 +84,7 @@ class ControllerSpec:
     device: str = "viscous"
     reference: bool = False
     counterpart: str | None = None
+    in_default: bool = True
 
     def __post_init__(self) -> None:
         if not self.name or any(ch.isspace() for ch in self.name) or "/" in self.name:
@@ -225,8 +229,11 @@ def _views() -> dict[str, Any]:
         "CLASSICAL": tuple(s.name for s in viscous),
         "NEEDS_TUNING": frozenset(s.name for s in viscous if s.needs_tuning),
         "REFERENCES": tuple(s.name for s in viscous if s.reference),
-        "OPTIMAL": {s.name: (s.kwargs["mode"], s.kwargs["scheduled"]) for s in viscous
-                    if s.entry_point == "agents.control.lqg:build"},  # fmt: skip
+        "OPTIMAL": {
+            s.name: (s.kwargs["mode"], s.kwargs["scheduled"])
+            for s in viscous
+            if s.entry_point == "agents.control.lqg:build"
+        },  # fmt: skip
         "MR_CONTROLLERS": tuple(s.name for s in mr),
         "MR_NEEDS_TUNING": frozenset(s.name for s in mr if s.needs_tuning),
         "KNOWN": names("viscous") + names("mr"),

@@ -42,7 +42,7 @@ def test_the_table_holds_every_family_once() -> None:
     for name in ("best-passive", "groundhook-hybrid", "kc-retuning", "lqg", "optimal",
                  "mr-lyapunov"):  # fmt: skip
         assert registry.known(name)
-    assert registry.REFERENCES == ("optimal", "mpc")
+    assert registry.REFERENCES == ("optimal", "mpc", "optimal-gradient")
     for spec in registry.specs():
         assert spec.device in registry.DEVICES
         assert spec.control_class in registry.CONTROL_CLASSES
@@ -160,3 +160,15 @@ def test_a_registered_toy_law_builds_and_is_listed() -> None:
     finally:
         assert unregister("toy-passive") is spec
     assert not registry.known("toy-passive") and "toy-passive" not in tuning.TUNERS
+
+
+def test_in_default_false_keeps_a_known_name_out_of_the_main_job() -> None:
+    assert registry.known("mpc-observer") and not registry.spec("mpc-observer").in_default
+    assert "mpc-observer" not in lineup.default_controllers()
+    spec = ControllerSpec("toy-slow", f"{__name__}:build_toy", control_class="passive",
+                          in_default=False)  # fmt: skip
+    register(spec)
+    try:
+        assert "toy-slow" not in lineup.default_controllers(references=False)
+    finally:
+        unregister("toy-slow")

@@ -1,9 +1,13 @@
-"""References on the true model and state (not deployable): ``optimal`` and ``mpc``.
+"""References on the true model and state (not deployable): ``optimal``, ``mpc``, ...
 
 Modules: ``base`` (the ``Reference`` interface: reading the true state,
 replaying a history), ``optimal`` (the damping history optimised offline
-per episode), ``mpc`` (receding-horizon sampling control), ``planning``
+per episode), ``mpc`` (receding-horizon sampling control), ``gradient``
+(``optimal-gradient``: the history optimised by L-BFGS-B, its
+finite-difference gradients batched by ``lockstep``), ``planning``
 (batched exact copies of the plant), ``cache`` (the histories, replayed).
+Beside them, deployable in principle: ``mpc_observer`` (``mpc`` on the state
+estimate of ``estimator``, an ensemble Kalman filter on the design model).
 
 Below: their entries in the controller table (``agents.registry``). They
 start from the tuned scheduled hybrid law, so they need its tuned constants.
@@ -15,6 +19,39 @@ from ..registry import ControllerSpec, register
 WARM_START_LAW = "groundhook-hybrid-scheduled"
 
 for _kind in ("optimal", "mpc"):
-    register(ControllerSpec(_kind, "agents.references.optimal:build", {"kind": _kind},
-                            needs_tuning=True, constants_of=WARM_START_LAW, reference=True))
+    register(
+        ControllerSpec(
+            _kind,
+            "agents.references.optimal:build",
+            {"kind": _kind},
+            needs_tuning=True,
+            constants_of=WARM_START_LAW,
+            reference=True,
+        )
+    )
 del _kind
+# Deployable in principle (the model, an estimate of the state): not a reference. Not in
+# the main job: it filters and plans every step of every episode (about 4 CPU-min on the
+# nominal grid); results/observer holds its evaluation.
+register(
+    ControllerSpec(
+        "mpc-observer",
+        "agents.references.mpc_observer:build",
+        needs_tuning=True,
+        constants_of=WARM_START_LAW,
+        in_default=False,
+    )
+)
+# L-BFGS-B over the whole history, started from the law, optimal and mpc (their caches).
+# Not in the main job until its histories are committed: the default budget costs about
+# 30 CPU-min on the nominal grid (docs/optimality.md); run it by name.
+register(
+    ControllerSpec(
+        "optimal-gradient",
+        "agents.references.gradient:build",
+        needs_tuning=True,
+        constants_of=WARM_START_LAW,
+        reference=True,
+        in_default=False,
+    )
+)
