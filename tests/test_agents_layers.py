@@ -15,7 +15,8 @@ from pathlib import Path
 AGENTS = Path(__file__).resolve().parents[1] / "agents"
 #: Floor of each room; a module may import its own floor or lower ones only.
 FLOORS = {"common": 0, "registry": 0, "control": 1, "references": 2, "training": 2,
-          "evaluation": 3, "tune": 4, "train": 5, "evaluate": 5, "__init__": 5}  # fmt: skip
+          "evaluation": 3, "tune": 4, "train": 5, "evaluate": 5, "imitate": 5,
+          "__init__": 5}  # fmt: skip
 
 
 def module_name(path: Path) -> str:
@@ -56,6 +57,13 @@ def graph() -> dict[str, set[str]]:
 def floor(name: str) -> int:
     parts = name.split(".")
     return FLOORS["__init__"] if len(parts) == 1 else FLOORS[parts[1]]
+
+
+def test_every_room_has_a_floor() -> None:
+    # a new top-level module or package must be placed on a floor before the checks below
+    # can read it; named here, rather than as a KeyError deep in the upward check
+    rooms = {n.split(".")[1] for n in modules() if n.count(".") >= 1}
+    assert rooms <= set(FLOORS), sorted(rooms - set(FLOORS))
 
 
 def test_no_import_circle_in_agents() -> None:

@@ -106,3 +106,16 @@ def test_config_file_gives_the_defaults(tmp_path: Path, capsys) -> None:
     assert imitate.main(["--config", str(bad), "--out", str(tmp_path / "run")]) == 2
     assert "unknown entries ['foo']" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_the_teachers_nominal_condition_is_the_evaluations_design_condition() -> None:
+    # training may not import evaluation, so the teacher carries its own copy of the design
+    # condition; every field a reference reads must match ``Condition()``
+    from agents.evaluation.conditions import Condition
+    from agents.references.planning import plant_only
+    from agents.training.imitation import _Nominal
+
+    nominal, design = _Nominal(), Condition()
+    for field in ("params", "noise", "lag", "ramp", "turbulence"):
+        assert getattr(nominal, field) == getattr(design, field), field
+    assert plant_only(nominal) and plant_only(design)

@@ -91,6 +91,19 @@ class _Episode:
     condition: Any = None
 
 
+@dataclass(frozen=True)
+class _Nominal:
+    """The design condition as a reference's ``plant_only`` reads it (no noise, lag, ramp or
+    turbulence). ``agents.evaluation.conditions.Condition()`` says the same, but training sits
+    below evaluation and does not import it."""
+
+    params: tuple = ()
+    noise: float = 0.0
+    lag: float = 0.0
+    ramp: Any = None
+    turbulence: float = 0.0
+
+
 class Teacher:
     """A controller of the table acting as the labeller (module docstring)."""
 
@@ -104,11 +117,9 @@ class Teacher:
             controller.cache = None  # the student's states are not worth caching
 
     def start(self, venv: Any, steps: int) -> None:
-        from ..evaluation.conditions import Condition
-
         self.c.bind(venv)
         if self.is_reference:  # plans over every step of the episode
-            self.c.attach(venv, range(venv.num_envs), _Episode(steps, 0, Condition()))
+            self.c.attach(venv, range(venv.num_envs), _Episode(steps, 0, _Nominal()))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         a, _ = self.c.predict(obs, deterministic=True)
