@@ -59,3 +59,27 @@ def test_summary_reports_iqm_interval_and_improvement() -> None:
     assert out["ci_low"] <= out["iqm"] <= out["ci_high"] and out["n_scores"] == 30
     assert out["prob_improvement"] > 0.95 and out["poi_ci_low"] <= out["prob_improvement"]
     assert "prob_improvement" not in stats.summary(method, n_resamples=100)
+
+
+def test_a_task_with_one_score_is_held_fixed_not_refused() -> None:
+    # scipy's bootstrap refuses a one-observation sample; one value resampled with replacement
+    # is that value, so the task enters every resample unchanged (here: the evaluation of a
+    # single seed with one episode at one speed and several at the others)
+    from agents.evaluation.stats import iqm, stratified_bootstrap_ci, summary
+
+    rng = np.random.default_rng(3)
+    method = {0.5: rng.normal(1.0, 0.1, 6), 0.6: [2.0], 0.7: rng.normal(3.0, 0.2, 4)}
+    baseline = {0.5: rng.normal(1.1, 0.1, 6), 0.6: [1.9], 0.7: rng.normal(3.1, 0.2, 4)}
+    out = summary(method, baseline, n_resamples=400)
+    pooled = np.concatenate([np.ravel(v) for v in method.values()])
+    assert out["ci_low"] <= out["iqm"] <= out["ci_high"]
+    assert pooled.min() <= out["ci_low"] < out["ci_high"] <= pooled.max()
+    assert out["poi_ci_low"] <= out["prob_improvement"] <= out["poi_ci_high"]
+    assert out["poi_ci_low"] < out["poi_ci_high"]  # the other tasks still vary
+    # the vectorised IQM and the generic statistic path broadcast the fixed task alike
+    generic = stratified_bootstrap_ci(method, statistic=lambda x: iqm(x), n_resamples=400)
+    assert generic == stratified_bootstrap_ci(method, n_resamples=400)
+    # every task with one score: no resampling at all, the interval is the point
+    single = summary({0.5: [1.0], 0.6: [2.0]}, {0.5: [1.5], 0.6: [1.5]})
+    assert single["ci_low"] == single["ci_high"] == single["iqm"]
+    assert single["poi_ci_low"] == single["poi_ci_high"] == single["prob_improvement"] == 0.5

@@ -62,6 +62,39 @@ def _poi_axis(n: int) -> Callable[..., np.ndarray]:
     return poi
 
 
+def _bootstrap(
+    samples: tuple[np.ndarray, ...],
+    statistic: Callable[..., np.ndarray],
+    seed: int,
+    n_resamples: int,
+    confidence: float,
+) -> tuple[float, float]:
+    """``scipy.stats.bootstrap`` of ``statistic(*samples)``, a single-score sample held fixed.
+
+    SciPy refuses a sample of one observation; resampling one value with replacement always
+    returns it, so the sample is passed to ``statistic`` unchanged (broadcast to the resamples'
+    shape) and only the others are resampled: the same distribution.
+    """
+    varying = [i for i, a in enumerate(samples) if a.size > 1]
+    if not varying:
+        point = float(statistic(*samples))
+        return point, point
+
+    def stat(*xs: np.ndarray, axis: int = -1) -> np.ndarray:
+        lead = xs[0].shape[:-1]
+        full = [np.broadcast_to(a, (*lead, a.size)) for a in samples]
+        for i, x in zip(varying, xs, strict=True):
+            full[i] = x
+        return statistic(*full, axis=-1)
+
+    res = sps.bootstrap(tuple(samples[i] for i in varying), stat, vectorized=True,
+                        n_resamples=n_resamples, confidence_level=confidence,
+                        method="percentile", batch=500,
+                        random_state=np.random.default_rng(seed))  # fmt: skip
+    lo, hi = res.confidence_interval
+    return float(lo), float(hi)
+
+
 def _tasks(scores: Mapping[Any, Sequence[float]]) -> list[np.ndarray]:
     arrays = [np.asarray(v, dtype=float).ravel() for v in scores.values()]
     if not arrays or any(a.size == 0 for a in arrays):
@@ -82,9 +115,6 @@ def stratified_bootstrap_ci(
     task has two runs the interval is the point estimate.
     """
     arrays = _tasks(scores)
-    point = statistic(np.concatenate(arrays))
-    if all(a.size < 2 for a in arrays):
-        return point, point
 
     def pooled(*xs: np.ndarray, axis: int = -1) -> np.ndarray:
         x = np.concatenate(xs, axis=-1)
@@ -94,13 +124,9 @@ def stratified_bootstrap_ci(
             x.shape[:-1]
         )
 
-    res = sps.bootstrap(
-        tuple(arrays), _iqm_axis if statistic is iqm else pooled, vectorized=True,
-        n_resamples=n_resamples, confidence_level=confidence, method="percentile",
-        random_state=np.random.default_rng(seed), batch=500,
-    )  # fmt: skip
-    lo, hi = res.confidence_interval
-    return float(lo), float(hi)
+    return _bootstrap(
+        tuple(arrays), _iqm_axis if statistic is iqm else pooled, seed, n_resamples, confidence
+    )
 
 
 def probability_of_improvement(
@@ -149,12 +175,7 @@ def summary(
         samples = tuple(np.asarray(method[k], float).ravel() for k in keys) + tuple(
             np.asarray(baseline[k], float).ravel() for k in keys
         )
-        if any(s.size > 1 for s in samples):
-            res = sps.bootstrap(samples, _poi_axis(len(keys)), vectorized=True,
-                                n_resamples=n_resamples, confidence_level=CONFIDENCE,
-                                method="percentile", batch=500,
-                                random_state=np.random.default_rng(seed + 1))  # fmt: skip
-            out["poi_ci_low"], out["poi_ci_high"] = (float(v) for v in res.confidence_interval)
-        else:
-            out["poi_ci_low"] = out["poi_ci_high"] = out["prob_improvement"]
+        out["poi_ci_low"], out["poi_ci_high"] = _bootstrap(
+            samples, _poi_axis(len(keys)), seed + 1, n_resamples, CONFIDENCE
+        )
     return out
