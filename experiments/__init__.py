@@ -1,9 +1,10 @@
 """Experiment scripts: the seed paper's results and the studies past it.
 
 Each script is ``python -m experiments.<name> [--quick] [--out DIR]`` and
-writes PNG figures, CSV tables and ``params.json`` into
-``results/<name>/`` (``results/quick/<name>/`` with ``--quick``).
-``python -m experiments.run_all`` runs them one after the other.
+writes PNG figures, CSV tables and ``params.json`` into the untracked
+``runs/experiments/<name>/`` (``.../quick/<name>/`` with ``--quick``); the
+committed ``results/<name>/`` are regenerated with ``--out results/<name>``.
+``python -m experiments.run_all [--out ROOT]`` runs them one after the other.
 
 ============================  ==================================================
 ``table1_frequencies``        seed Table 1: beam + undamped absorber frequencies

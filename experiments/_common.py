@@ -3,8 +3,10 @@
 Every experiment has a small dataclass of arguments (one docstring-like
 ``help`` per field) turned into a command line by ``parse_args``; ``--quick``
 applies the class's ``QUICK`` overrides (a run of seconds, used by the test
-suite) and ``--out DIR`` says where the outputs go (``results/<name>/`` by
-default, ``results/quick/<name>/`` for quick runs, which git ignores).
+suite) and ``--out DIR`` says where the outputs go (``runs/experiments/<name>/`` by
+default, ``runs/experiments/quick/<name>/`` for quick runs: an untracked folder, so
+running an experiment never rewrites the committed ``results/<name>/``; regenerating
+those is ``--out results/<name>``).
 
 ``--backend ray [--address auto|HOST:PORT]`` sends the sweeps to Ray
 (``vivenv.sweep.configure``; ``docs/cluster.md``). The numbers are the same
@@ -43,7 +45,10 @@ import numpy as np
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+#: The committed results (read by the tests; written only with ``--out results/<name>``).
 RESULTS = REPO_ROOT / "results"
+#: Where a run goes without ``--out`` (git ignores ``runs/``).
+OUTPUTS = REPO_ROOT / "runs" / "experiments"
 
 A = TypeVar("A", bound="ExperimentArgs")
 
@@ -58,7 +63,11 @@ class ExperimentArgs:
     """Arguments every experiment has."""
 
     quick: bool = arg(False, "seconds-long run with coarse settings (used by the tests)")
-    out: str = arg("", "output folder (default results/<experiment>/)")
+    out: str = arg(
+        "",
+        "output folder (default runs/experiments/<experiment>/; "
+        "--out results/<experiment> rewrites the committed results)",
+    )
     workers: int = arg(0, "worker processes for sweeps (0: $VIVENV_WORKERS or min(2, cores))")
 
     #: Field values applied by ``--quick`` (explicit options still win).
@@ -148,7 +157,7 @@ class Run:
     def __init__(self, name: str, args: ExperimentArgs) -> None:
         self.name = name
         self.args = args
-        default = RESULTS / ("quick" if args.quick else "") / name
+        default = OUTPUTS / ("quick" if args.quick else "") / name
         self.out = Path(args.out) if args.out else default
         self.out.mkdir(parents=True, exist_ok=True)
         self.params: dict[str, Any] = {}

@@ -1,7 +1,9 @@
 """Run every experiment, one after the other, and print the wall times.
 
-Run: ``python -m experiments.run_all [--quick] [--only NAME ...]``. Any
-other option is passed to every script (e.g. ``--workers 2``).
+Run: ``python -m experiments.run_all [--quick] [--only NAME ...] [--out ROOT]``.
+Each experiment writes to ``ROOT/<name>/`` (default: its own default,
+``runs/experiments/<name>/``); ``--out results`` regenerates the committed results.
+Any other option is passed to every script (e.g. ``--workers 2``).
 """
 
 from __future__ import annotations
@@ -30,11 +32,13 @@ EXPERIMENTS = (
 def main(argv: Sequence[str] | None = None) -> dict[str, float]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--only", nargs="+", choices=EXPERIMENTS, default=list(EXPERIMENTS))
+    parser.add_argument("--out", default="", help="root folder: each experiment writes ROOT/NAME")
     args, passthrough = parser.parse_known_args(argv)
     walls = {}
     for name in args.only:
         t0 = time.perf_counter()
-        importlib.import_module(f"experiments.{name}").main(passthrough)
+        out = ["--out", f"{args.out.rstrip('/')}/{name}"] if args.out else []
+        importlib.import_module(f"experiments.{name}").main([*passthrough, *out])
         walls[name] = time.perf_counter() - t0
     for name, wall in walls.items():
         print(f"{name:28s} {wall:8.1f} s")

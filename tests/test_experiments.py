@@ -192,9 +192,12 @@ def test_system_record_stores_the_resolved_gamma():
 def test_default_output_folders(tmp_path, monkeypatch):
     from experiments.fig6_frequency_response import Args
 
-    monkeypatch.setattr(_common, "RESULTS", tmp_path / "results")
-    assert _common.Run("x", Args()).out == tmp_path / "results" / "x"
-    assert _common.Run("x", Args(quick=True)).out == tmp_path / "results" / "quick" / "x"
+    # without --out a run goes to the untracked runs/ folder, never over the committed results
+    assert _common.OUTPUTS == _common.REPO_ROOT / "runs" / "experiments"
+    assert _common.OUTPUTS.relative_to(_common.REPO_ROOT).parts[0] == "runs"
+    monkeypatch.setattr(_common, "OUTPUTS", tmp_path / "runs")
+    assert _common.Run("x", Args()).out == tmp_path / "runs" / "x"
+    assert _common.Run("x", Args(quick=True)).out == tmp_path / "runs" / "quick" / "x"
     assert _common.Run("x", Args(out=str(tmp_path / "o"))).out == tmp_path / "o"
     assert Args(quick=True).n_workers() == 1  # quick runs stay in-process
     assert Args(workers=3).n_workers() == 3
@@ -470,3 +473,10 @@ def test_uncertainty_digits_follow_the_uncertainty():
     assert digits(0.00493, 0.0003) == 2 and digits(0.00493, 0.004) == 1
     assert digits(0.00493, 0.04) == 1  # never fewer than one digit
     assert digits(1.0, 0.0) == 15 and digits(math.inf, 1e-3) == 0
+
+
+def test_run_all_sends_each_experiment_to_its_folder_under_out(tmp_path):
+    run_all.main(["--quick", "--only", "table1_frequencies", "--out", str(tmp_path)])
+    meta = json.loads((tmp_path / "table1_frequencies" / "params.json").read_text())
+    assert meta["args"]["quick"] is True
+    assert meta["command"].endswith(f"--out {shlex.quote(str(tmp_path / 'table1_frequencies'))}")
