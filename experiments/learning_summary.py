@@ -120,7 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--baseline", default=LAW)
     p.add_argument("--show", nargs="*", default=["ppo-semi-active", "ppo-v1-dr-nou"],
                    help="other controllers of the JSON to draw")  # fmt: skip
-    p.add_argument("--out", default="results/learning")
+    p.add_argument(
+        "--out",
+        default="runs/experiments/learning_summary",
+        help="output folder (--out results/learning rewrites the committed one)",
+    )
     args = p.parse_args(argv)
     data = json.loads(Path(args.json).read_text())
     ctrl, stats = data["controllers"], data.get("statistics", {})
