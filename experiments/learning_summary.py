@@ -32,8 +32,21 @@ from typing import Any
 import numpy as np
 
 LAW = "groundhook-hybrid-scheduled"
-REFERENCE = "optimal"
+#: Per speed, the lowest RMS of the references in the evaluation (``optimal``, ``optimal-gradient``,
+#: ``mpc``): the gaps are against it, as the evaluation's own ``optimality_gap``.
+REFERENCE = "best-reference"
 PASSIVE = "best-passive"
+
+
+def best_reference(ctrl: dict[str, Any]) -> dict[str, Any] | None:
+    """Per speed the minimum RMS over the references of ``ctrl``, as a controller entry."""
+    refs = [n for n, e in ctrl.items() if (e.get("controller") or {}).get("reference")]
+    if not refs:
+        return None
+    u = per_speed(ctrl[refs[0]])[0]
+    best = np.min([per_speed(ctrl[n])[1] for n in refs], axis=0)
+    return {"mean_rms": float(np.mean(best)), "of": refs,
+            "rows": [{"u": s, "rms": float(v)} for s, v in zip(u, best, strict=True)]}  # fmt: skip
 
 
 def per_speed(entry: dict[str, Any]) -> tuple[list[float], list[float]]:
@@ -68,6 +81,7 @@ def targets(name: str, ctrl: dict[str, Any], stats: dict[str, Any], law: str) ->
         "gap_mean_vs_reference": mean / ctrl[REFERENCE]["mean_rms"],
         "gap_per_speed_vs_reference": {str(s): g for s, g in zip(u, gaps, strict=True)},
         "reference": REFERENCE,
+        "reference_of": ctrl[REFERENCE].get("of"),
     }
 
 
@@ -128,9 +142,14 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     data = json.loads(Path(args.json).read_text())
     ctrl, stats = data["controllers"], data.get("statistics", {})
-    for need in (args.baseline, REFERENCE, PASSIVE):
+    ref = best_reference(ctrl)
+    if ref is not None:
+        ctrl = {**ctrl, REFERENCE: ref}
+    for need in (args.baseline, PASSIVE):
         if need not in ctrl:
             p.error(f"--json has no controller {need!r}")
+    if REFERENCE not in ctrl:
+        p.error("--json has no reference (optimal, optimal-gradient or mpc)")
     pooled = {n: s["controllers"] for n, s in stats.items() if len(s.get("controllers", [])) > 1}
     ctrl = {**ctrl, **{label: pool(ctrl, runs) for label, runs in pooled.items()}}
     out = Path(args.out)
