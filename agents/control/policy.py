@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from gymnasium import spaces
 
 from vivenv import SystemParams
 
@@ -150,6 +151,15 @@ def _same(a: Any, b: Any) -> bool:
     return a == b
 
 
+def _model_obs_size(space: Any) -> int:
+    """Sensor entries the model takes (an asymmetric policy's dict: its ``obs`` entry)."""
+    if isinstance(space, spaces.Box):
+        return int(np.prod(space.shape))
+    from .asymmetric import actor_obs_size
+
+    return actor_obs_size(space)
+
+
 def read_config(run_dir: Path | str) -> dict[str, Any]:
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
@@ -196,8 +206,9 @@ class PolicyController:
         #: zeros before the episode's first, the newest last; restarted by ``bind``.
         self.n_stack = int(n_stack)
         self._stack: np.ndarray | None = None
-        # Evaluation decides warm-up and flow speeds; keep only the device and sensors.
-        drop = {"warmup", "flow_speed", "render_mode"}
+        # Evaluation decides warm-up and flow speeds; keep only the device and sensors
+        # (never the true state: a deployed controller has none, ``_model_input``).
+        drop = {"warmup", "flow_speed", "render_mode", "privileged"}
         self.env_kwargs = {k: v for k, v in env_kwargs.items() if k not in drop}
 
     @classmethod
@@ -234,7 +245,7 @@ class PolicyController:
         """
         self._stack = None  # a new rollout: the history starts afresh
         n_env = int(np.prod(env.observation_space.shape)) * self.n_stack
-        n_model = int(np.prod(self.model.observation_space.shape))
+        n_model = _model_obs_size(self.model.observation_space)
         if n_env != n_model:
             raise ValueError(
                 f"{self.name}: policy expects {n_model} observations, the env gives {n_env}"
@@ -255,9 +266,22 @@ class PolicyController:
         obs = np.asarray(observation, dtype=np.float32)
         if self.n_stack > 1:
             obs = self._stacked(obs, episode_start)
+        return self.model.predict(self._model_input(obs), state, episode_start, deterministic)
+
+    def _model_input(self, obs: np.ndarray) -> Any:
+        """The (stacked) sensor observation as the model takes it, normalised.
+
+        An asymmetric policy's model takes a dict with the true state, which a
+        deployed controller does not have: it gets NaN there, read only by the
+        critic (``agents.control.asymmetric``).
+        """
+        if not isinstance(self.model.observation_space, spaces.Box):
+            from .asymmetric import deployed_observation
+
+            obs = deployed_observation(self.model.observation_space, obs)
         if self.vecnorm is not None and self.vecnorm.norm_obs:
             obs = self.vecnorm.normalize_obs(obs)
-        return self.model.predict(obs, state, episode_start, deterministic)
+        return obs
 
     def _stacked(self, obs: np.ndarray, episode_start: np.ndarray | None) -> np.ndarray:
         """``VecFrameStack``'s arithmetic: shift out the oldest frame, put ``obs`` last."""

@@ -153,10 +153,6 @@ def resolve_entry(cfg: dict[str, Any]) -> dict[str, Any] | None:
     if cfg.get(RESIDUAL_KEY) is None:
         return None
     entry = check_entry(cfg[RESIDUAL_KEY])
-    if cfg.get("env_kwargs", {}).get("privileged"):
-        raise ValueError(
-            "residual: not with env_kwargs.privileged (the law reads a Box observation)"
-        )
     if "constants" not in entry:
         entry["constants"] = tuned_constants(entry["law"])
     check_law_env(build_law(entry), cfg["env_spec"])

@@ -18,6 +18,8 @@ from typing import Any
 from vivenv import validation as V
 
 from ..common.cli import UsageError
+from .asymmetric import POLICIES
+from .asymmetric import check as _check_asymmetric
 
 #: Upper bounds of the size inputs: a typo must not start a week-long run.
 MAX_N_ENVS = 1024
@@ -28,7 +30,6 @@ MAX_SEED = 2**32 - 1
 #: builds it directly, so another registered env would be trained on silently).
 ENTRY_POINT = "vivenv.envs.beam_tmd:BeamTMDEnv"
 VEC_ENVS = ("batched", "dummy")
-POLICIES = ("MlpPolicy",)
 #: Top-level entries of a resolved config.
 KNOWN_KEYS = frozenset({
     "algo", "env_id", "seed", "n_envs", "total_timesteps", "policy", "policy_kwargs",
@@ -136,6 +137,7 @@ def check_config(cfg: Any) -> None:
     _entry("reward", V.choice, "reward", cfg.get("reward", "env"), ("env", "amplitude"))
     _entry("vec_env", V.choice, "vec_env", cfg.get("vec_env", "batched"), VEC_ENVS)
     _entry("policy", V.choice, "policy", cfg.get("policy", "MlpPolicy"), POLICIES)
+    _check_asymmetric(cfg)
     for key in ("policy_kwargs", "normalize"):
         _mapping(cfg, key)
     env_kwargs = _mapping(cfg, "env_kwargs")

@@ -18,6 +18,7 @@ import numpy as np
 from ..common.cli import Interrupted
 from ..control.policy import MODEL_FILE, VECNORM_FILE, algorithms, env_kwargs_from_config
 from . import checkpoint as ckpt
+from .asymmetric import policy_for
 
 #: Reward transforms (config key ``reward``): the env's reward is the interval's
 #: mean squared amplitude, which lets the largest amplitudes (lock-in peak)
@@ -182,8 +183,9 @@ class Session:
         if checkpoint is None:
             base = make_vec_env(cfg, n_envs, self.seed)
             self.env = VecNormalize(base, gamma=kw.get("gamma", 0.99), **_norm_kwargs(cfg))
-            self.model = self.algo_cls(cfg.get("policy", "MlpPolicy"), self.env, seed=self.seed,
-                                       device="cpu", verbose=0, **kw)  # fmt: skip
+            policy = policy_for(cfg.get("policy", "MlpPolicy"))
+            self.model = self.algo_cls(policy, self.env, seed=self.seed, device="cpu", verbose=0,
+                                       **kw)  # fmt: skip
             if cfg.get("residual") is not None:  # start from the law: a zero mean correction
                 zero_action_head(self.model)
         else:

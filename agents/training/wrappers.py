@@ -22,9 +22,11 @@ import math
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from vivenv.envs.config import initial_action
+from vivenv.envs.privileged import OBS_KEY
 
 from ..control.residual import check_bound, residual_action
 
@@ -110,7 +112,8 @@ class ResidualAction(VecEnvWrapper):
     Parameters
     ----------
     venv : VecEnv
-        Copies of ``BeamTMDEnv`` with a one-dimensional action and a Box observation.
+        Copies of ``BeamTMDEnv`` with a one-dimensional action and a Box observation
+        (or a privileged env's dict, whose ``"obs"`` entry the law reads).
     law : Controller
         A classical law (``agents.control.residual.build_law``); bound here.
     bound : float
@@ -118,7 +121,12 @@ class ResidualAction(VecEnvWrapper):
     """
 
     def __init__(self, venv: Any, law: Any, bound: float) -> None:
-        if venv.action_space.shape != (1,) or len(venv.observation_space.shape or ()) != 1:
+        space = venv.observation_space
+        #: A privileged env's dict observation: the law reads its sensor entry.
+        self._key = OBS_KEY if isinstance(space, spaces.Dict) and OBS_KEY in space.spaces else None
+        if self._key is not None:
+            space = space[self._key]
+        if venv.action_space.shape != (1,) or len(space.shape or ()) != 1:
             raise ValueError("ResidualAction needs a one-dimensional action and a Box observation")
         super().__init__(venv)
         self.law = law.bind(venv)
@@ -134,7 +142,7 @@ class ResidualAction(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError("ResidualAction: reset() before step()")
-        law, _ = self.law.predict(self._obs)
+        law, _ = self.law.predict(self._obs if self._key is None else self._obs[self._key])
         self.applied = residual_action(law, actions, self.bound)
         self.venv.step_async(self.applied)
 
