@@ -17,21 +17,22 @@ from typing import Any
 
 from ..common.cli import UsageError
 
+#: The config's ``policy`` name of ``agents.control.asymmetric.AsymmetricPolicy``.
 ASYMMETRIC = "AsymmetricPolicy"
-#: Config ``policy`` names (an explicit map: config strings are never evaluated).
-POLICIES = ("MlpPolicy", ASYMMETRIC)
 #: Algorithms with a state-value critic the privileged state can feed.
 ALGOS = ("ppo",)
 
 
 def policy_for(name: str) -> Any:
-    """The ``policy`` argument of the SB3 constructor for the config name ``name``."""
+    """The ``policy`` argument of the SB3 constructor for the config name ``name``.
+
+    An explicit map (config strings are never evaluated): ``AsymmetricPolicy``
+    is the class, the other names (``checks.POLICIES``) are SB3's own strings.
+    """
     if name == ASYMMETRIC:
         from ..control.asymmetric import AsymmetricPolicy
 
         return AsymmetricPolicy
-    if name not in POLICIES:
-        raise ValueError(f"policy must be one of {POLICIES}, got {name!r}")
     return name
 
 

@@ -18,7 +18,7 @@ from typing import Any
 from vivenv import validation as V
 
 from ..common.cli import UsageError
-from .asymmetric import POLICIES
+from .asymmetric import ASYMMETRIC
 from .asymmetric import check as _check_asymmetric
 
 #: Upper bounds of the size inputs: a typo must not start a week-long run.
@@ -30,6 +30,7 @@ MAX_SEED = 2**32 - 1
 #: builds it directly, so another registered env would be trained on silently).
 ENTRY_POINT = "vivenv.envs.beam_tmd:BeamTMDEnv"
 VEC_ENVS = ("batched", "dummy")
+POLICIES = ("MlpPolicy", ASYMMETRIC)
 #: Top-level entries of a resolved config.
 KNOWN_KEYS = frozenset({
     "algo", "env_id", "seed", "n_envs", "total_timesteps", "policy", "policy_kwargs",
