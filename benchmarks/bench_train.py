@@ -1,4 +1,4 @@
-"""End-to-end PPO training throughput: the default config and a faster one, same run.
+"""End-to-end PPO training throughput: the default config before and after, and faster ones.
 
 Each case is a resolved ``agents.train`` config (``agents/configs/ppo.yaml``'s
 default with a few overrides), trained through ``agents.training.session.Session``
@@ -9,18 +9,19 @@ all alike; each round trains ``--steps`` env-steps from scratch (after one
 warm-up round that compiles or loads numba's cache). Reported per case: the
 median over rounds of env-steps per wall second and per CPU second of this
 process (``process_time``: the steadier figure on a loaded machine), and the
-ratio to the first case (``default``).
+ratio to the first case (``before``).
 
-``default`` is the default PPO config (``agents/configs/ppo.yaml``: 16 copies
-x 256 steps per update, minibatches of 512, 10 epochs: 80 gradient steps per
-4096 env-steps); ``fast`` keeps 4096 env-steps per update but takes them as 128
-copies x 32 steps, minibatches of 1024 and 4 epochs (16 gradient steps): about
-3x the end-to-end throughput, since the gradient steps, not the environment,
-dominate the default's cost. ``fast`` is *not* the default: it learns less per
-CPU-second (seed 0, nominal eval speeds: the default's evaluation return went
-from -186 to -113 in 150k steps, 35 CPU-s; ``fast`` was at -165 after 450k
-steps, 34 CPU-s, and unstable; lr 1e-3 did not rescue it). Torch runs on one
-thread in both (``Session`` sets it).
+``before`` is the default PPO config as it was (16 copies x 256 steps per
+update, minibatches of 512, 10 epochs: 80 gradient steps per 4096 env-steps);
+``default`` is today's (``agents/configs/ppo.yaml``: 64 copies x 64 steps, the
+same minibatches and epochs, so the same gradient work, in a quarter of the
+rollout's policy calls). ``full-batch`` (128 x 32, one minibatch of 4096, 10
+epochs: 10 gradient steps) and ``fast`` (128 x 32, 1024, 4 epochs: 16) cut the
+gradient work, which dominates what is left, and learn less per env-step
+(``python -m experiments.training_cost``; ``results/learning/training_cost/``:
+3 seeds x 300k steps, final evaluation return ``before`` -108.3 +- 1.1,
+``default`` -108.8 +- 1.8, ``full-batch`` -233 +- 43, with lr 1e-3 -122 +- 3).
+Torch runs on one thread in all (``Session`` sets it).
 
 Run: ``python benchmarks/bench_train.py [--steps 32768] [--rounds 3] [--json]``.
 """
@@ -34,8 +35,11 @@ import time
 from typing import Any
 
 #: The cases: overrides of ``agents/configs/ppo.yaml``'s default (``-p`` / ``--n-envs``).
+BEFORE = {"n_envs": 16, "hyperparams": {"n_steps": 256}}
+FULL_BATCH = {"n_envs": 128, "hyperparams": {"n_steps": 32, "batch_size": 4096}}
 FAST = {"n_envs": 128, "hyperparams": {"n_steps": 32, "batch_size": 1024, "n_epochs": 4}}
-CASES: dict[str, dict[str, Any]] = {"default": {}, "fast": FAST}
+CASES: dict[str, dict[str, Any]] = {"before": BEFORE, "default": {}, "full-batch": FULL_BATCH,
+                                    "fast": FAST}  # fmt: skip
 
 
 def config(case: dict[str, Any], steps: int) -> dict[str, Any]:
@@ -86,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
             "env_steps_per_s": statistics.median(n / w for w, _, n in runs),
             "env_steps_per_cpu_s": statistics.median(n / c for _, c, n in runs),
         }
-    base = out["default"]
+    base = out["before"]
     for name, row in out.items():
         row["ratio_wall"] = row["env_steps_per_s"] / base["env_steps_per_s"]
         row["ratio_cpu"] = row["env_steps_per_cpu_s"] / base["env_steps_per_cpu_s"]

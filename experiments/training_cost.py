@@ -10,7 +10,8 @@ matched by the glob), and writes to ``--out``:
   the ratio of the median throughput to the first configuration's, the
   evaluation return at every evaluation (mean and per seed), the final
   return's mean and standard deviation over seeds, and the scheduled law's
-  return on the same evaluation episodes (``law_eval_return``);
+  return on the same evaluation episodes (``law_eval_return``, per run; its
+  mean over the runs is drawn);
 - ``learning_curves.png``: the evaluation return against env-steps and
   against CPU seconds (each evaluation's CPU time estimated as its env-steps
   over the run's mean env-steps per CPU second), seeds thin, means thick.
@@ -18,8 +19,10 @@ matched by the glob), and writes to ``--out``:
 The evaluation return is the callback's: deterministic policy, one episode
 per evaluation speed (``eval.speeds`` of the config), higher is better.
 
-Run: ``python -m experiments.training_cost --runs 'default=/tmp/tp/runs/default_s*'
-'wide=/tmp/tp/runs/e64x64_s*' --out results/learning/training_cost``.
+Run (the committed figures, from runs trained by ``python -m agents.train --seed S
+--total-timesteps 300000 -s eval.freq=50000`` with each case's ``--n-envs`` / ``-p``,
+``benchmarks/bench_train.py``'s cases): ``python -m experiments.training_cost --runs
+'before=RUNS/before_s*' 'default=RUNS/default_s*' ... --out results/learning/training_cost``.
 """
 
 from __future__ import annotations
@@ -33,6 +36,9 @@ from typing import Any
 
 import numpy as np
 
+#: The hyperparameters recorded per run (from its ``config.yaml``).
+SETUP_KEYS = ("n_steps", "batch_size", "n_epochs", "learning_rate")
+
 
 def read_run(run: Path) -> dict[str, Any]:
     """One run's evaluations and training statistics (ValueError if a file is missing)."""
@@ -44,9 +50,17 @@ def read_run(run: Path) -> dict[str, Any]:
     with np.load(npz) as d:
         steps, ret = d["timesteps"].astype(int), d["results"].mean(axis=1)
     t = json.loads(stats.read_text())
-    command = run / "command.txt"
+    command, config = run / "command.txt", run / "config.yaml"
+    setup = {}
+    if config.is_file():  # what the command line leaves to the defaults of its day
+        import yaml
+
+        cfg = yaml.safe_load(config.read_text())
+        hp = cfg.get("hyperparams") or {}
+        setup = {"n_envs": cfg.get("n_envs"), **{k: hp.get(k) for k in SETUP_KEYS}}
     return {"run": run.name, "timesteps": steps.tolist(), "eval_return": ret.tolist(),
             "command": command.read_text().strip() if command.is_file() else None,
+            "setup": setup,
             **{k: t.get(k) for k in ("env_steps", "wall_s", "cpu_s", "env_steps_per_s",
                                      "env_steps_per_cpu_s", "law_eval_return",
                                      "reached_law")}}  # fmt: skip
@@ -127,8 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     for c in configs.values():
         c["ratio_wall"] = c["env_steps_per_s"] / base["env_steps_per_s"]
         c["ratio_cpu"] = c["env_steps_per_cpu_s"] / base["env_steps_per_cpu_s"]
-    laws = {r["law_eval_return"] for runs in groups.values() for r in runs} - {None}
-    law = laws.pop() if len(laws) == 1 else None
+    # the law's return differs by seed (each seed evaluates its own episodes): its mean is drawn
+    laws = [r["law_eval_return"] for runs in groups.values() for r in runs]
+    law = float(np.mean(laws)) if None not in laws else None
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     record = {"law_eval_return": law, "configs": configs}
@@ -139,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
               f"({c['ratio_cpu']:.2f}x), {c['env_steps_per_s']:7,.0f}/s wall "
               f"({c['ratio_wall']:.2f}x); final return {c['final_return_mean']:.1f} "
               f"+- {c['final_return_std']:.1f} over {len(c['runs'])} seeds "
-              f"(law {law}); reached the law in {c['reached_law']}")  # fmt: skip
+              f"(law {law:.1f}); reached the law in {c['reached_law']}")  # fmt: skip
     return 0
 
 

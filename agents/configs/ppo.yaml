@@ -1,15 +1,21 @@
 # PPO hyperparameters, keyed by environment id; the env entry is merged over
 # `default`. Values are plain YAML: names (activation_fn, "lin_<x>" schedules)
 # are mapped explicitly in agents/training/session.py, never evaluated.
+# 64 copies x 64 steps per update (4096 env-steps, as the earlier 16 x 256): the same
+# minibatches and epochs, so the same gradient work per env-step, in a quarter of the
+# policy calls of the rollout. 1.55x the end-to-end throughput with the same learning
+# (3 seeds x 300k steps: final evaluation return -108.8 +- 1.8 against -108.3 +- 1.1;
+# results/learning/training_cost/, benchmarks/bench_train.py). Larger minibatches go
+# faster still and learn less per env-step (same file).
 default:
-  n_envs: 16
+  n_envs: 64
   total_timesteps: 1000000
   policy: MlpPolicy
   policy_kwargs:
     net_arch: [64, 64]
     activation_fn: tanh
   hyperparams:
-    n_steps: 256
+    n_steps: 64
     batch_size: 512
     n_epochs: 10
     gamma: 0.99
