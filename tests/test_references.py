@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from agents import registry
 from agents.control.groundhook import SCHEDULED_ENV
 from agents.evaluation import command as evaluate
 from agents.evaluation import comparison
@@ -194,11 +195,12 @@ def test_optimality_gap_columns() -> None:
 
 
 def test_committed_histories_are_read_only_data() -> None:
-    """The committed file parses and holds histories of both references."""
+    """The committed file parses and holds histories of every reference of the main job."""
     path = reference_cache.DEFAULT_FILE
     entries = json.loads(path.read_text())["entries"]
     names = {e["key"]["reference"] for e in entries}
-    assert names == {"optimal", "mpc"}
+    in_main_job = {n for n in registry.REFERENCES if registry.spec(n).in_default}
+    assert names == in_main_job == {"optimal", "mpc", "optimal-gradient"}
     for e in entries:
         assert decode(e["actions"], tuple(e["shape"])).shape == tuple(e["shape"])
 

@@ -43,8 +43,8 @@ register(
     )
 )
 # L-BFGS-B over the whole history, started from the law, optimal and mpc (their caches).
-# Not in the main job until its histories are committed: the default budget costs about
-# 30 CPU-min on the nominal grid (docs/optimality.md); run it by name.
+# In the main job through its committed histories (the default budget costs about 23
+# CPU-min on the nominal grid, docs/optimality.md); any other grid computes them.
 register(
     ControllerSpec(
         "optimal-gradient",
@@ -52,6 +52,5 @@ register(
         needs_tuning=True,
         constants_of=WARM_START_LAW,
         reference=True,
-        in_default=False,
     )
 )
