@@ -27,6 +27,7 @@ import yaml
 
 from vivenv import SystemParams
 
+from . import algorithms as algorithms_table
 from .residual import build_law, check_bound, check_entry, residual_action
 
 MODEL_FILE = "model.zip"
@@ -41,10 +42,12 @@ ENV_SPEC_KEY = "env_spec"
 
 
 def algorithms() -> dict[str, type]:
-    """Algorithm name -> SB3 class (an explicit map: config strings are never evaluated)."""
-    from stable_baselines3 import PPO, SAC, TD3
+    """Algorithm name -> SB3 class, from the table (``agents.control.algorithms``).
 
-    return {"ppo": PPO, "sac": SAC, "td3": TD3}
+    An explicit map: config strings are never evaluated. Imports every class
+    (SB3 and sb3-contrib); ``algorithms_table.get(name).load_class()`` imports one.
+    """
+    return {name: row.load_class() for name, row in algorithms_table.TABLE.items()}
 
 
 def activation(name: str) -> type:
@@ -189,9 +192,15 @@ class PolicyController:
         name: str,
         env_spec: dict[str, Any] | None = None,
         n_stack: int = 1,
+        recurrent: bool = False,
     ) -> None:
         self.model, self.vecnorm, self.name = model, vecnorm, name
         self.env_spec = env_spec
+        #: A recurrent policy (RecurrentPPO) keeps its LSTM state here, one row per
+        #: evaluated copy, between ``predict`` calls; None before the first step after
+        #: ``bind`` (a new rollout: every copy starts an episode).
+        self.recurrent = bool(recurrent)
+        self._lstm: Any = None
         #: Observations stacked as SB3's ``VecFrameStack`` (config ``frame_stack``):
         #: zeros before the episode's first, the newest last; restarted by ``bind``.
         self.n_stack = int(n_stack)
@@ -208,20 +217,37 @@ class PolicyController:
         cfg_dir = run_dir if (run_dir / CONFIG_FILE).is_file() else run_dir.parent
         cfg = read_config(cfg_dir if (cfg_dir / CONFIG_FILE).is_file() else run_dir)
         algo = cfg.get("algo")
-        table = algorithms()
-        if algo not in table:
-            raise ValueError(f"run config algo must be one of {sorted(table)}, got {algo!r}")
+        if algo not in algorithms_table.TABLE:
+            raise ValueError(f"run config algo must be one of {algorithms_table.names()}, "
+                             f"got {algo!r}")  # fmt: skip
         files = [run_dir / f for f in (MODEL_FILE, BEST_MODEL_FILE) if (run_dir / f).is_file()]
         if not files:
             raise ValueError(f"run directory {str(run_dir)!r} has no {MODEL_FILE}")
-        model = table[algo].load(files[0], device="cpu")
-        vecnorm = None
-        if (run_dir / VECNORM_FILE).is_file():
-            with open(run_dir / VECNORM_FILE, "rb") as fh:
-                vecnorm = pickle.load(fh)
+        vecnorm = run_dir / VECNORM_FILE
         default_name = run_dir.name if cfg_dir == run_dir else f"{cfg_dir.name}/{run_dir.name}"
-        policy = cls(model, vecnorm, env_kwargs_from_config(cfg), name or default_name,
-                     env_spec_from_config(cfg), int(cfg.get("frame_stack") or 1))  # fmt: skip
+        return cls.from_config(cfg, files[0], vecnorm if vecnorm.is_file() else None,
+                               name or default_name)  # fmt: skip
+
+    @classmethod
+    def from_config(
+        cls, cfg: dict[str, Any], model_file: Path, vecnorm_file: Path | None, name: str
+    ) -> PolicyController:
+        """The controller of a saved model trained with the resolved ``cfg``.
+
+        The algorithm's class from the table, the normalisation statistics
+        (``vecnorm_file``; None: none), the frame stack, the LSTM state of a
+        recurrent policy and, for a residual run, the law around it: what
+        ``load`` does for a run directory, for any model file (a checkpoint).
+        """
+        row = algorithms_table.get(cfg.get("algo"))
+        model = row.load_class().load(model_file, device="cpu")
+        vecnorm = None
+        if vecnorm_file is not None:
+            with open(vecnorm_file, "rb") as fh:
+                vecnorm = pickle.load(fh)
+        policy = PolicyController(model, vecnorm, env_kwargs_from_config(cfg), name,
+                                  env_spec_from_config(cfg), int(cfg.get("frame_stack") or 1),
+                                  recurrent=row.recurrent)  # fmt: skip
         if cfg.get("residual") is None:
             return policy
         return ResidualPolicy.from_entry(policy, cfg["residual"])
@@ -233,6 +259,7 @@ class PolicyController:
         control mode, control interval or action range (``c`` or ``F``).
         """
         self._stack = None  # a new rollout: the history starts afresh
+        self._lstm = None  # and so does the recurrent state
         n_env = int(np.prod(env.observation_space.shape)) * self.n_stack
         n_model = int(np.prod(self.model.observation_space.shape))
         if n_env != n_model:
@@ -257,7 +284,29 @@ class PolicyController:
             obs = self._stacked(obs, episode_start)
         if self.vecnorm is not None and self.vecnorm.norm_obs:
             obs = self.vecnorm.normalize_obs(obs)
+        if self.recurrent and state is None:  # the caller leaves the state to us
+            return self._recurrent_predict(obs, episode_start, deterministic)
         return self.model.predict(obs, state, episode_start, deterministic)
+
+    def _recurrent_predict(
+        self, obs: np.ndarray, episode_start: np.ndarray | None, deterministic: bool
+    ) -> tuple[np.ndarray, Any]:
+        """One step of a recurrent policy with the state it kept, one row per copy.
+
+        ``episode_start`` (one flag per copy) zeroes the rows of the copies that
+        begin an episode, as in training; without it, every copy starts an episode
+        on the first step after ``bind`` and none later (the evaluation plays one
+        episode per copy and rollout).
+        """
+        n = obs.reshape(-1, obs.shape[-1]).shape[0]
+        if self._lstm is not None and self._lstm[0].shape[1] != n:
+            raise ValueError(f"{self.name}: {n} copies, the recurrent state holds "
+                             f"{self._lstm[0].shape[1]}; bind the new env first")  # fmt: skip
+        if episode_start is None:
+            episode_start = np.full(n, self._lstm is None)
+        starts = np.asarray(episode_start, dtype=bool).reshape(n)
+        action, self._lstm = self.model.predict(obs, self._lstm, starts, deterministic)
+        return action, self._lstm
 
     def _stacked(self, obs: np.ndarray, episode_start: np.ndarray | None) -> np.ndarray:
         """``VecFrameStack``'s arithmetic: shift out the oldest frame, put ``obs`` last."""
@@ -293,7 +342,7 @@ class ResidualPolicy(PolicyController):
 
     def __init__(self, policy: PolicyController, law: Any, bound: float) -> None:
         super().__init__(policy.model, policy.vecnorm, {}, policy.name, policy.env_spec,
-                         policy.n_stack)  # fmt: skip
+                         policy.n_stack, policy.recurrent)  # fmt: skip
         self.env_kwargs = dict(policy.env_kwargs)
         self.law, self.bound = law, check_bound(bound)
 

@@ -28,7 +28,6 @@ MAX_SEED = 2**32 - 1
 #: builds it directly, so another registered env would be trained on silently).
 ENTRY_POINT = "vivenv.envs.beam_tmd:BeamTMDEnv"
 VEC_ENVS = ("batched", "dummy")
-POLICIES = ("MlpPolicy",)
 #: Top-level entries of a resolved config.
 KNOWN_KEYS = frozenset({
     "algo", "env_id", "seed", "n_envs", "total_timesteps", "policy", "policy_kwargs",
@@ -70,9 +69,9 @@ def trainable_env_ids() -> list[str]:
 
 def hyperparameter_names(algo: str) -> set[str]:
     """The keyword arguments ``-p`` may set for ``algo``."""
-    from ..control.policy import algorithms
+    from ..control.algorithms import get
 
-    params = inspect.signature(algorithms()[algo].__init__).parameters
+    params = inspect.signature(get(algo).load_class().__init__).parameters
     return (set(params) - RESERVED_HYPERPARAMS - {"self"}) | EXTRA_HYPERPARAMS.get(algo, set())
 
 
@@ -94,7 +93,7 @@ def _mapping(cfg: dict[str, Any], key: str) -> dict[str, Any]:
 
 def check_config(cfg: Any) -> None:
     """Raise ``UsageError`` for the first wrong entry of a resolved config."""
-    from ..control.policy import algorithms
+    from ..control import algorithms
 
     if not isinstance(cfg, dict):
         raise UsageError(f"a config must be a mapping, got {type(cfg).__name__}")
@@ -114,7 +113,7 @@ def check_config(cfg: Any) -> None:
             check_lag_range(cfg["randomize_lag"])
         except ValueError as err:
             raise UsageError(f"config entry {err}") from None
-    algo = _entry("algo", V.choice, "algo", cfg["algo"], sorted(algorithms()))
+    algo = _entry("algo", V.choice, "algo", cfg["algo"], algorithms.names())
     ids = trainable_env_ids()
     if cfg["env_id"] not in ids:
         raise UsageError(f"env_id must be a registered vivenv environment id "
@@ -135,7 +134,8 @@ def check_config(cfg: Any) -> None:
                          f"got {cfg['flow_speed_range']!r}")  # fmt: skip
     _entry("reward", V.choice, "reward", cfg.get("reward", "env"), ("env", "amplitude"))
     _entry("vec_env", V.choice, "vec_env", cfg.get("vec_env", "batched"), VEC_ENVS)
-    _entry("policy", V.choice, "policy", cfg.get("policy", "MlpPolicy"), POLICIES)
+    policies = algorithms.get(algo).policies
+    _entry("policy", V.choice, "policy", cfg.get("policy", policies[0]), policies)
     for key in ("policy_kwargs", "normalize"):
         _mapping(cfg, key)
     env_kwargs = _mapping(cfg, "env_kwargs")
@@ -162,11 +162,11 @@ def _check_eval(ev: dict[str, Any]) -> None:
 def _check_hyperparams(algo: str, hp: dict[str, Any]) -> None:
     import difflib
 
-    from ..control.policy import algorithms
+    from ..control.algorithms import get
 
     allowed = hyperparameter_names(algo)
     defaults = {k: p.default for k, p in
-                inspect.signature(algorithms()[algo].__init__).parameters.items()}  # fmt: skip
+                inspect.signature(get(algo).load_class().__init__).parameters.items()}  # fmt: skip
     for key, value in hp.items():
         if key in RESERVED_HYPERPARAMS:
             raise UsageError(f"hyperparameter {key!r} is set by agents.train, not with -p "

@@ -53,6 +53,7 @@ from vivenv import SystemParams
 from vivenv.physics.tmd import tuned_device
 
 from ..common.cli import OneLineParser, UsageError, int_type, one_line, run_main
+from ..control import algorithms
 from ..control.policy import ENV_SPEC_KEY, MODEL_FILE, env_spec_from_config, read_config
 from ..control.residual import RESIDUAL_KEY, resolve_entry
 from . import checkpoint as ckpt
@@ -76,7 +77,7 @@ class TrainArgs:
     """Command-line arguments of ``agents.train``."""
 
     algo: str | None = None
-    """SB3 algorithm: ppo (default), sac or td3. Not with ``from_run``."""
+    """Algorithm name (``agents.control.algorithms``; default ppo). Not with ``from_run``."""
     env_id: str | None = None
     """Key of the hyperparameter entry in the YAML file (default ``DEFAULT_ENV_ID``).
     Not with ``from_run``."""
@@ -320,7 +321,7 @@ def train(
 
 def parse_args(argv: list[str] | None = None) -> TrainArgs:
     p = OneLineParser(prog="vivenv-train", description=__doc__.split("\n")[0])
-    p.add_argument("--algo", choices=sorted(("ppo", "sac", "td3")),
+    p.add_argument("--algo", choices=algorithms.names(),
                    help=f"default {DEFAULT_ALGO}")  # fmt: skip
     p.add_argument("--env-id", help=f"default {DEFAULT_ENV_ID}")
     p.add_argument("--seed", type=int_type(0, MAX_SEED),

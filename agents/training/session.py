@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from ..common.cli import Interrupted
-from ..control.policy import MODEL_FILE, VECNORM_FILE, algorithms, env_kwargs_from_config
+from ..control import algorithms as algorithms_table
+from ..control.policy import MODEL_FILE, VECNORM_FILE, env_kwargs_from_config
 from . import checkpoint as ckpt
 
 #: Reward transforms (config key ``reward``): the env's reward is the interval's
@@ -171,10 +172,7 @@ class Session:
         set_random_seed(self.seed)
         # One thread: the machine is shared and small MLPs gain nothing from more.
         torch.set_num_threads(1)
-        table = algorithms()
-        if cfg["algo"] not in table:
-            raise ValueError(f"algo must be one of {sorted(table)}, got {cfg['algo']!r}")
-        self.algo_cls = table[cfg["algo"]]
+        self.algo_cls = algorithms_table.get(cfg["algo"]).load_class()
         kw = algo_kwargs(cfg)
         n_envs = int(cfg["n_envs"])
         self.done = 0

@@ -55,6 +55,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from ..control import algorithms
 from ..evaluation.rollout import EvalSettings
 from ..training.command import DEFAULT_RUN_ROOT, TrainArgs, resolve
 from .plan import Plan
@@ -135,9 +136,7 @@ def _route(key: str, cfg: dict[str, Any]) -> tuple[str, str]:
         return "s", key
     import inspect
 
-    from ..control.policy import algorithms
-
-    if key in inspect.signature(algorithms()[cfg["algo"]].__init__).parameters:
+    if key in inspect.signature(algorithms.get(cfg["algo"]).load_class().__init__).parameters:
         return "p", key
     raise UsageError(f"space key {key!r} is neither an argument of {cfg['algo']} "
                      f"nor a key of the config")  # fmt: skip
@@ -336,7 +335,7 @@ class _Parser(argparse.ArgumentParser):
 def parse_args(argv: list[str] | None = None) -> TuneArgs:
     d = TuneArgs()
     p = _Parser(prog="python -m agents.tune", description=__doc__.split("\n")[0])
-    p.add_argument("--algo", choices=("ppo", "sac", "td3"), help="default ppo")
+    p.add_argument("--algo", choices=algorithms.names(), help="default ppo")
     p.add_argument("--env-id")
     p.add_argument("--config-dir", type=Path)
     p.add_argument("--from-run", type=Path, help="start from the config of this run directory")

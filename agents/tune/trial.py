@@ -35,19 +35,12 @@ def score_policy(
 ) -> float:
     """Mean RMS of ``eta(1/2)`` of a saved policy over ``evaluation``
     (``agents.evaluation.rollout``)."""
-    from ..control.policy import (
-        PolicyController,
-        algorithms,
-        env_kwargs_from_config,
-        env_spec_from_config,
-    )
+    from ..control.policy import PolicyController
     from ..evaluation.rollout import mean_rms, rollout
 
-    policy = algorithms()[cfg["algo"]].load(model, device="cpu")
-    with open(vecnorm, "rb") as fh:
-        stats = pickle.load(fh)
-    controller = PolicyController(policy, stats, env_kwargs_from_config(cfg), model.stem,
-                                  env_spec_from_config(cfg))  # fmt: skip
+    # from_config: the residual law, frame stack and recurrent state as in agents.evaluate
+    # (the bare model of a residual run would be scored as the whole damper command)
+    controller = PolicyController.from_config(cfg, model, vecnorm, model.stem)
     return mean_rms(rollout(controller, evaluation))
 
 
