@@ -293,20 +293,32 @@ class PolicyController:
     ) -> tuple[np.ndarray, Any]:
         """One step of a recurrent policy with the state it kept, one row per copy.
 
-        ``episode_start`` (one flag per copy) zeroes the rows of the copies that
+        ``episode_start`` (one flag per copy) zeroes the state of the copies that
         begin an episode, as in training; without it, every copy starts an episode
         on the first step after ``bind`` and none later (the evaluation plays one
-        episode per copy and rollout).
+        episode per copy and rollout). The copies go through the network one at a
+        time: torch rounds a product over a batch differently from one over a
+        single row (by ~1e-10), and a copy's actions must not depend on the
+        copies it is evaluated with.
         """
-        n = obs.reshape(-1, obs.shape[-1]).shape[0]
+        rows = obs.reshape(-1, obs.shape[-1])
+        n = rows.shape[0]
         if self._lstm is not None and self._lstm[0].shape[1] != n:
             raise ValueError(f"{self.name}: {n} copies, the recurrent state holds "
                              f"{self._lstm[0].shape[1]}; bind the new env first")  # fmt: skip
         if episode_start is None:
             episode_start = np.full(n, self._lstm is None)
         starts = np.asarray(episode_start, dtype=bool).reshape(n)
-        action, self._lstm = self.model.predict(obs, self._lstm, starts, deterministic)
-        return action, self._lstm
+        actions, states = [], []
+        for i in range(n):
+            state = None if self._lstm is None else tuple(s[:, i : i + 1] for s in self._lstm)
+            action, state = self.model.predict(rows[i : i + 1], state, starts[i : i + 1],
+                                               deterministic)  # fmt: skip
+            actions.append(action)
+            states.append(state)
+        self._lstm = tuple(np.concatenate(parts, axis=1) for parts in zip(*states, strict=True))
+        action = np.concatenate(actions, axis=0)
+        return action.reshape(*obs.shape[:-1], action.shape[-1]), self._lstm
 
     def _stacked(self, obs: np.ndarray, episode_start: np.ndarray | None) -> np.ndarray:
         """``VecFrameStack``'s arithmetic: shift out the oldest frame, put ``obs`` last."""

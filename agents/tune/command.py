@@ -175,8 +175,11 @@ def make_plan(args: TuneArgs) -> Plan:
     out = args.out or default_out(args)
     if out.exists() and any(out.iterdir()):
         raise UsageError(f"--out {str(out)!r} exists and is not empty")
-    base = TrainArgs(algo=args.algo, env_id=args.env_id, config_dir=args.config_dir,
-                     from_run=args.from_run, total_timesteps=args.total_timesteps,
+    # Absolute: Ray's workers run in their own folders, where a relative path misses.
+    config_dir, from_run = (None if p is None else Path(p).resolve()
+                            for p in (args.config_dir, args.from_run))  # fmt: skip
+    base = TrainArgs(algo=args.algo, env_id=args.env_id, config_dir=config_dir,
+                     from_run=from_run, total_timesteps=args.total_timesteps,
                      n_envs=args.n_envs, hyperparams=list(args.hyperparams),
                      settings=list(args.settings))  # fmt: skip
     try:
