@@ -17,7 +17,8 @@ import pytest
 from test_agents_cli import TINY_EVAL, TINY_SETTINGS, seed_cache
 
 from agents.control import algorithms
-from agents.control.policy import PolicyController, ResidualPolicy, algorithms as classes
+from agents.control.policy import PolicyController, ResidualPolicy
+from agents.control.policy import algorithms as classes
 from agents.evaluation import command as evaluate
 from agents.evaluation import tuning
 from agents.training import command as train

@@ -52,8 +52,13 @@ TABLE: dict[str, Algorithm] = {
         Algorithm("sac", "stable_baselines3", "SAC", off_policy=True),
         Algorithm("td3", "stable_baselines3", "TD3", off_policy=True),
         Algorithm("tqc", "sb3_contrib", "TQC", off_policy=True),
-        Algorithm("recurrent-ppo", "sb3_contrib", "RecurrentPPO", recurrent=True,
-                  policies=("MlpLstmPolicy",)),  # fmt: skip
+        Algorithm(
+            "recurrent-ppo",
+            "sb3_contrib",
+            "RecurrentPPO",
+            recurrent=True,
+            policies=("MlpLstmPolicy",),
+        ),  # fmt: skip
     )
 }
 
