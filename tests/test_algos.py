@@ -10,6 +10,7 @@ evaluated copy, reset at each episode start.
 from __future__ import annotations
 
 import json
+import re
 import shlex
 
 import numpy as np
@@ -168,3 +169,30 @@ def test_an_episode_start_resets_only_that_copys_state() -> None:
     np.testing.assert_array_equal(played[k:, 1], _play(model, one, obs[k:, 1:2])[:, 0])
     np.testing.assert_array_equal(played[:, [0, 2]], _play(model, env, obs)[:, [0, 2]])
     assert not np.array_equal(played[k:, 1], _play(model, env, obs)[k:, 1])
+
+
+@pytest.mark.parametrize(
+    ("algo", "extra", "message"),
+    [
+        ("recurrent-ppo", ["-p", "buffer_size=100"], "unknown recurrent-ppo hyperparameter"),
+        ("recurrent-ppo", ["-p", "n_epochs=0"], r"n_epochs .* must lie in \[1, 10000\], got 0"),
+        ("recurrent-ppo", ["-p", "action_noise_std=0.1"], "unknown recurrent-ppo hyperparameter"),
+        ("tqc", ["-p", "top_quantiles_to_drop_per_net=1.5"], "must be an int, got 1.5"),
+        ("tqc", ["-p", "tau=2"], r"tau .* must lie in \[0, 1\], got 2"),
+        ("tqc", ["-p", "n_epochs=3"], "unknown tqc hyperparameter 'n_epochs'"),
+    ],
+)
+def test_their_hyperparameters_are_checked_like_the_others(tmp_path, capsys, algo, extra,
+                                                           message) -> None:  # fmt: skip
+    argv = [*shlex.split(TINY[algo]), *shlex.split(COMMON), *extra,
+            "--run-root", str(tmp_path / "runs")]  # fmt: skip
+    assert train.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(message, err[0]), err
+    assert not (tmp_path / "runs").exists()
+    # ... and the learner's own options and ours pass the check
+    from agents.training.checks import hyperparameter_names
+
+    assert "action_noise_std" in hyperparameter_names("tqc")
+    assert "top_quantiles_to_drop_per_net" in hyperparameter_names("tqc")
+    assert "action_noise_std" not in hyperparameter_names("recurrent-ppo")

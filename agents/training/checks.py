@@ -54,8 +54,18 @@ HYPERPARAM_RANGES: dict[str, tuple[float, float, bool]] = {
 }  # fmt: skip
 #: Hyperparameters that also take a string (``agents.training.session.algo_kwargs``, SB3's "auto").
 STRING_OK = frozenset({"learning_rate", "clip_range", "ent_coef", "target_entropy"})
-#: Hyperparameters of ours, mapped in ``agents.training.session.algo_kwargs``.
-EXTRA_HYPERPARAMS = {"sac": {"action_noise_std"}, "td3": {"action_noise_std"}}
+#: Hyperparameters of ours, mapped in ``agents.training.session.algo_kwargs``, by the
+#: table's columns: an off-policy learner takes a Gaussian action noise (its std).
+EXTRA_HYPERPARAMS = {"off_policy": {"action_noise_std"}}
+
+
+def extra_hyperparams(algo: str) -> set[str]:
+    """Our hyperparameters that ``algo`` takes (``EXTRA_HYPERPARAMS`` by its table row)."""
+    from ..control.algorithms import get
+
+    row = get(algo)
+    return set().union(*(names for column, names in EXTRA_HYPERPARAMS.items()
+                         if getattr(row, column)))  # fmt: skip
 
 
 def trainable_env_ids() -> list[str]:
@@ -72,7 +82,7 @@ def hyperparameter_names(algo: str) -> set[str]:
     from ..control.algorithms import get
 
     params = inspect.signature(get(algo).load_class().__init__).parameters
-    return (set(params) - RESERVED_HYPERPARAMS - {"self"}) | EXTRA_HYPERPARAMS.get(algo, set())
+    return (set(params) - RESERVED_HYPERPARAMS - {"self"}) | extra_hyperparams(algo)
 
 
 def _entry(name: str, check: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
