@@ -110,6 +110,13 @@ def test_a_tiny_training_writes_a_run_that_agents_evaluate_loads(
     assert isinstance(policy, ResidualPolicy)  # both configs are residual
     assert policy.recurrent == (algo == "recurrent-ppo")
     assert type(policy.model) is classes()[algo]
+    # agents.tune scores a checkpoint as agents.evaluate plays the run: law and correction
+    from agents.evaluation.rollout import mean_rms, rollout
+    from agents.tune.trial import score_policy
+
+    played = mean_rms(rollout(PolicyController.load(run), TINY_SETTINGS))
+    cfg = train.read_config(run)
+    assert score_policy(cfg, run / "model.zip", run / "vecnormalize.pkl", TINY_SETTINGS) == played
     monkeypatch.setenv(tuning.CACHE_ENV_VAR, str(tmp_path / "cache"))
     seed_cache(tmp_path / "cache", TINY_SETTINGS)
     capsys.readouterr()
