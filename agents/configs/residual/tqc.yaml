@@ -2,6 +2,17 @@
 # action = clip(law + bound * a, -1, 1), the actor's mean head starting at zero (training
 # starts from the law); otherwise the SAC entries of agents/configs/sac.yaml.
 #   python -m agents.train --algo tqc --config-dir agents/configs/residual --env-id vivenv/BeamTMD-v1 --seeds 0 1 2 3 4
+# learning_rate, gamma, tau, gradient_steps, top_quantiles_to_drop_per_net and batch_size
+# are the best trial (38c73be0: score 0.002190, the law's 0.002264 on the same grid) of an
+# Optuna/ASHA search of 8 trials x 30k steps (3 finished, 5 pruned), from the repository root:
+#   python -m agents.tune --algo tqc --config-dir agents/configs/residual --env-id vivenv/BeamTMD-v1 \
+#     --search --n-trials 8 --total-timesteps 30000 --report-every 10000 -s eval.freq=0 \
+#     --num-cpus 2 --space learning_rate=loguniform:2e-4:3e-3 gamma=choice:0.95,0.98,0.99 \
+#     tau=loguniform:0.005:0.05 gradient_steps=choice:2,4,8 \
+#     top_quantiles_to_drop_per_net=int:0:5 batch_size=choice:128,256
+# (before the search: learning_rate 1e-3, tau 0.02, top_quantiles_to_drop_per_net 2).
+# total_timesteps 60k, twice the trials': 5 seeds at ~600 env-steps per CPU-s fit in
+# ~20 min of a shared 2-core machine (docs/training.md).
 default:
   n_envs: 8
   total_timesteps: 60000
@@ -12,16 +23,16 @@ default:
     n_critics: 2
     n_quantiles: 25
   hyperparams:
-    learning_rate: 1.0e-3
+    learning_rate: 0.001847536201967415
     buffer_size: 200000
     learning_starts: 2000
     batch_size: 256
     gamma: 0.98
-    tau: 0.02
+    tau: 0.04736193848026205
     train_freq: 8
     gradient_steps: 4
     ent_coef: auto
-    top_quantiles_to_drop_per_net: 2
+    top_quantiles_to_drop_per_net: 4
   normalize:
     norm_obs: true
     norm_reward: true
