@@ -203,3 +203,35 @@ def test_their_hyperparameters_are_checked_like_the_others(tmp_path, capsys, alg
     assert "action_noise_std" in hyperparameter_names("tqc")
     assert "top_quantiles_to_drop_per_net" in hyperparameter_names("tqc")
     assert "action_noise_std" not in hyperparameter_names("recurrent-ppo")
+
+
+@pytest.mark.parametrize("algo", sorted(TINY))
+def test_an_interrupted_run_resumes_to_the_total_and_the_same_weights(
+    tmp_path, monkeypatch, algo
+) -> None:
+    import shutil
+
+    from test_train_resume import interrupt_after_first_checkpoint
+
+    from agents.common.cli import Interrupted
+    from agents.training import checkpoint as ckpt
+
+    argv = [*shlex.split(TINY[algo]), *shlex.split(COMMON), "--total-timesteps", "256",
+            "--checkpoint-freq", "64", "--run-root", str(tmp_path), "--run-name", "r"]  # fmt: skip
+    interrupt_after_first_checkpoint(monkeypatch)
+    with pytest.raises(Interrupted):
+        train.run(argv)
+    run = tmp_path / "r"
+    record = ckpt.latest(run)
+    assert 64 <= record["num_timesteps"] < 256 and not (run / "model.zip").exists()
+    assert (record["path"] / ckpt.REPLAY_FILE).is_file() == algorithms.get(algo).off_policy
+    shutil.copytree(run, tmp_path / "copy")
+    for folder in (run, tmp_path / "copy"):
+        train.run(["--resume", str(folder), "--no-progress"])
+
+    def params(folder):
+        model = classes()[algo].load(folder / "model.zip", device="cpu")
+        assert model.num_timesteps >= 256
+        return np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+
+    np.testing.assert_array_equal(params(run), params(tmp_path / "copy"))
