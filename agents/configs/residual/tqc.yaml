@@ -11,11 +11,12 @@
 #     tau=loguniform:0.005:0.05 gradient_steps=choice:2,4,8 \
 #     top_quantiles_to_drop_per_net=int:0:5 batch_size=choice:128,256
 # (before the search: learning_rate 1e-3, tau 0.02, top_quantiles_to_drop_per_net 2).
-# total_timesteps 60k, twice the trials': 5 seeds at ~600 env-steps per CPU-s fit in
-# ~20 min of a shared 2-core machine (docs/training.md).
+# total_timesteps 30k, the trials' budget: 5 seeds x 60k scored worse than 5 x 30k on the
+# default evaluation (mean RMS 2.504e-3 vs 2.230e-3, the law 2.203e-3; the correction grows
+# and spends more damper energy); ~900 env-steps per CPU-s (docs/training.md).
 default:
   n_envs: 8
-  total_timesteps: 60000
+  total_timesteps: 30000
   policy: MlpPolicy
   policy_kwargs:
     net_arch: [64, 64]
