@@ -4,8 +4,8 @@
 # critic, so the correction can depend on the history of the measurements, not on the
 # last one only. The file is named after the algorithm (agents.train reads <algo>.yaml):
 #   python -m agents.train --algo recurrent-ppo --config-dir agents/configs/recurrent --env-id vivenv/BeamTMD-v1 --seeds 0 1 2 3 4
-# Budget 150k steps, half the feed-forward residual's 300k: the LSTM costs ~4x the CPU per
-# env-step (~1100 vs ~4700 env-steps per CPU-s measured; 137 CPU-s a seed), and 5 seeds had
+# Budget 150k steps, half the feed-forward residual's 300k: the LSTM costs ~5x the CPU per
+# env-step (~1100 vs ~5100 env-steps per CPU-s measured; 137 CPU-s a seed), and 5 seeds had
 # to fit in ~35 min of a shared 2-core machine (docs/training.md). n_epochs 5 (not 10) for
 # the same reason.
 default:
