@@ -174,3 +174,10 @@ def test_bad_asymmetric_configs_exit_2_with_one_line_before_any_file(tmp_path, c
     assert len(err.splitlines()) == 1 and "Traceback" not in err
     assert re.search(message, err), err
     assert not root.exists()
+
+
+def test_the_algorithm_table_names_the_asymmetric_policy_for_ppo_only() -> None:
+    from agents.control.algorithms import TABLE
+    from agents.training.asymmetric import ASYMMETRIC
+
+    assert [n for n, a in TABLE.items() if ASYMMETRIC in a.policies] == ["ppo"]

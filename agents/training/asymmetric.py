@@ -27,7 +27,8 @@ def policy_for(name: str) -> Any:
     """The ``policy`` argument of the SB3 constructor for the config name ``name``.
 
     An explicit map (config strings are never evaluated): ``AsymmetricPolicy``
-    is the class, the other names (``checks.POLICIES``) are SB3's own strings.
+    is the class, the other names (per algorithm in ``agents.control.algorithms``)
+    are SB3's own strings.
     """
     if name == ASYMMETRIC:
         from ..control.asymmetric import AsymmetricPolicy

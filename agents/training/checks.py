@@ -18,7 +18,6 @@ from typing import Any
 from vivenv import validation as V
 
 from ..common.cli import UsageError
-from .asymmetric import ASYMMETRIC
 from .asymmetric import check as _check_asymmetric
 
 #: Upper bounds of the size inputs: a typo must not start a week-long run.
@@ -30,7 +29,6 @@ MAX_SEED = 2**32 - 1
 #: builds it directly, so another registered env would be trained on silently).
 ENTRY_POINT = "vivenv.envs.beam_tmd:BeamTMDEnv"
 VEC_ENVS = ("batched", "dummy")
-POLICIES = ("MlpPolicy", ASYMMETRIC)
 #: Top-level entries of a resolved config.
 KNOWN_KEYS = frozenset({
     "algo", "env_id", "seed", "n_envs", "total_timesteps", "policy", "policy_kwargs",
@@ -57,8 +55,18 @@ HYPERPARAM_RANGES: dict[str, tuple[float, float, bool]] = {
 }  # fmt: skip
 #: Hyperparameters that also take a string (``agents.training.session.algo_kwargs``, SB3's "auto").
 STRING_OK = frozenset({"learning_rate", "clip_range", "ent_coef", "target_entropy"})
-#: Hyperparameters of ours, mapped in ``agents.training.session.algo_kwargs``.
-EXTRA_HYPERPARAMS = {"sac": {"action_noise_std"}, "td3": {"action_noise_std"}}
+#: Hyperparameters of ours, mapped in ``agents.training.session.algo_kwargs``, by the
+#: table's columns: an off-policy learner takes a Gaussian action noise (its std).
+EXTRA_HYPERPARAMS = {"off_policy": {"action_noise_std"}}
+
+
+def extra_hyperparams(algo: str) -> set[str]:
+    """Our hyperparameters that ``algo`` takes (``EXTRA_HYPERPARAMS`` by its table row)."""
+    from ..control.algorithms import get
+
+    row = get(algo)
+    return set().union(*(names for column, names in EXTRA_HYPERPARAMS.items()
+                         if getattr(row, column)))  # fmt: skip
 
 
 def trainable_env_ids() -> list[str]:
@@ -72,10 +80,10 @@ def trainable_env_ids() -> list[str]:
 
 def hyperparameter_names(algo: str) -> set[str]:
     """The keyword arguments ``-p`` may set for ``algo``."""
-    from ..control.policy import algorithms
+    from ..control.algorithms import get
 
-    params = inspect.signature(algorithms()[algo].__init__).parameters
-    return (set(params) - RESERVED_HYPERPARAMS - {"self"}) | EXTRA_HYPERPARAMS.get(algo, set())
+    params = inspect.signature(get(algo).load_class().__init__).parameters
+    return (set(params) - RESERVED_HYPERPARAMS - {"self"}) | extra_hyperparams(algo)
 
 
 def _entry(name: str, check: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
@@ -96,7 +104,7 @@ def _mapping(cfg: dict[str, Any], key: str) -> dict[str, Any]:
 
 def check_config(cfg: Any) -> None:
     """Raise ``UsageError`` for the first wrong entry of a resolved config."""
-    from ..control.policy import algorithms
+    from ..control import algorithms
 
     if not isinstance(cfg, dict):
         raise UsageError(f"a config must be a mapping, got {type(cfg).__name__}")
@@ -116,7 +124,7 @@ def check_config(cfg: Any) -> None:
             check_lag_range(cfg["randomize_lag"])
         except ValueError as err:
             raise UsageError(f"config entry {err}") from None
-    algo = _entry("algo", V.choice, "algo", cfg["algo"], sorted(algorithms()))
+    algo = _entry("algo", V.choice, "algo", cfg["algo"], algorithms.names())
     ids = trainable_env_ids()
     if cfg["env_id"] not in ids:
         raise UsageError(f"env_id must be a registered vivenv environment id "
@@ -137,8 +145,12 @@ def check_config(cfg: Any) -> None:
                          f"got {cfg['flow_speed_range']!r}")  # fmt: skip
     _entry("reward", V.choice, "reward", cfg.get("reward", "env"), ("env", "amplitude"))
     _entry("vec_env", V.choice, "vec_env", cfg.get("vec_env", "batched"), VEC_ENVS)
-    _entry("policy", V.choice, "policy", cfg.get("policy", "MlpPolicy"), POLICIES)
-    _check_asymmetric(cfg)
+    policies = algorithms.get(algo).policies
+    policy = cfg.get("policy", policies[0])
+    known = tuple(dict.fromkeys(p for a in algorithms.TABLE.values() for p in a.policies))
+    _entry("policy", V.choice, "policy", policy, known)  # a name no algorithm has
+    _check_asymmetric(cfg)  # its own message for a privileged env or another algorithm
+    _entry("policy", V.choice, "policy", policy, policies)  # a name of another algorithm
     for key in ("policy_kwargs", "normalize"):
         _mapping(cfg, key)
     env_kwargs = _mapping(cfg, "env_kwargs")
@@ -165,11 +177,11 @@ def _check_eval(ev: dict[str, Any]) -> None:
 def _check_hyperparams(algo: str, hp: dict[str, Any]) -> None:
     import difflib
 
-    from ..control.policy import algorithms
+    from ..control.algorithms import get
 
     allowed = hyperparameter_names(algo)
     defaults = {k: p.default for k, p in
-                inspect.signature(algorithms()[algo].__init__).parameters.items()}  # fmt: skip
+                inspect.signature(get(algo).load_class().__init__).parameters.items()}  # fmt: skip
     for key, value in hp.items():
         if key in RESERVED_HYPERPARAMS:
             raise UsageError(f"hyperparameter {key!r} is set by agents.train, not with -p "
