@@ -83,3 +83,21 @@ def test_a_task_with_one_score_is_held_fixed_not_refused() -> None:
     single = summary({0.5: [1.0], 0.6: [2.0]}, {0.5: [1.5], 0.6: [1.5]})
     assert single["ci_low"] == single["ci_high"] == single["iqm"]
     assert single["poi_ci_low"] == single["poi_ci_high"] == single["prob_improvement"] == 0.5
+
+
+def test_runs_equal_but_for_the_seed_are_pooled_imitation_sections_included(tmp_path) -> None:
+    # agents.imitate records the seed twice (top level and its imitation section): still one
+    # configuration; another value anywhere else makes another configuration
+    import yaml
+
+    from agents.evaluation.comparison import group_runs
+
+    def run(name, seed, iterations=3):
+        d = tmp_path / name
+        d.mkdir()
+        cfg = {"seed": seed, "algo": "ppo", "imitation": {"iterations": iterations, "seed": seed}}
+        (d / "config.yaml").write_text(yaml.safe_dump(cfg))
+        return str(d)
+
+    runs = [run("dagger_s0", 0), run("dagger_s1", 1), run("other_s2", 2, iterations=5)]
+    assert group_runs(runs) == {"dagger (2 seeds)": runs[:2]}

@@ -115,8 +115,18 @@ def expand_controllers(names: list[str]) -> list[str]:
 
 
 def _config_key(run_dir: str) -> str:
-    cfg = {k: v for k, v in read_config(run_dir).items() if k != "seed"}
-    return json.dumps(cfg, sort_keys=True, default=str)
+    """The run's config without its seed: the top-level ``seed`` and a section's copy of it
+    (``imitation.seed`` of ``python -m agents.imitate`` runs)."""
+    cfg = read_config(run_dir)
+    seed = cfg.get("seed")
+    out = {}
+    for k, v in cfg.items():
+        if k == "seed":
+            continue
+        if isinstance(v, dict) and "seed" in v and v["seed"] == seed:
+            v = {kk: vv for kk, vv in v.items() if kk != "seed"}
+        out[k] = v
+    return json.dumps(out, sort_keys=True, default=str)
 
 
 def group_runs(names: list[str]) -> dict[str, list[str]]:
