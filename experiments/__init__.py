@@ -15,5 +15,6 @@ committed ``results/<name>/`` are regenerated with ``--out results/<name>``.
 ``lock_in_map``               linear lock-in bands against simulated amplitude
 ``convergence``               lock-in amplitude against n_modes, n_wake, dt
 ``passive_vs_adaptive``       the agents' evaluation: passive vs semi-active vs RL
+``reference_convergence``     optimal-gradient per speed: RMS vs evaluations, starts
 ============================  ==================================================
 """

@@ -26,6 +26,7 @@ EXPERIMENTS = (
     "mr_replay",
     "variable_stiffness",
     "uncertainty",
+    "reference_convergence",
 )
 
 
