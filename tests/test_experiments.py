@@ -383,12 +383,15 @@ def test_table1_markdown_has_every_column_and_gamma_is_resolved(tmp_path):
 
 
 def test_run_all_passes_options_through(tmp_path):
+    # --out is the root: each experiment writes ROOT/<name>; the other options go to every script
     walls = run_all.main(["--only", "table1_frequencies", "--quick", "--out", str(tmp_path)])
     assert set(walls) == {"table1_frequencies"}
-    assert (tmp_path / "table1.csv").is_file()
+    out = tmp_path / "table1_frequencies"
+    assert (out / "table1.csv").is_file()
     # The recorded command is the script's, not run_all's argv.
-    meta = json.loads((tmp_path / "params.json").read_text())
-    assert meta["command"] == f"python -m experiments.table1_frequencies --quick --out {tmp_path}"
+    meta = json.loads((out / "params.json").read_text())
+    assert meta["args"]["quick"] is True
+    assert meta["command"] == f"python -m experiments.table1_frequencies --quick --out {out}"
 
 
 def test_passive_vs_adaptive_reads_the_evaluation_json(tmp_path):
@@ -473,10 +476,3 @@ def test_uncertainty_digits_follow_the_uncertainty():
     assert digits(0.00493, 0.0003) == 2 and digits(0.00493, 0.004) == 1
     assert digits(0.00493, 0.04) == 1  # never fewer than one digit
     assert digits(1.0, 0.0) == 15 and digits(math.inf, 1e-3) == 0
-
-
-def test_run_all_sends_each_experiment_to_its_folder_under_out(tmp_path):
-    run_all.main(["--quick", "--only", "table1_frequencies", "--out", str(tmp_path)])
-    meta = json.loads((tmp_path / "table1_frequencies" / "params.json").read_text())
-    assert meta["args"]["quick"] is True
-    assert meta["command"].endswith(f"--out {shlex.quote(str(tmp_path / 'table1_frequencies'))}")
