@@ -104,10 +104,12 @@ def figure(
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [3, 2]})
     show = [PASSIVE, law, REFERENCE, *pooled, *[n for n in ctrl if n in extra]]
-    for name in dict.fromkeys(show):
-        if name in ctrl:
-            u, rms = per_speed(ctrl[name])
-            ax.plot(u, np.asarray(rms) * 1e3, marker="o", ms=3, label=name)
+    colors = plt.get_cmap("tab20").colors  # more lines than tab10 has colours
+    fixed = {PASSIVE: ("k", ":"), law: ("k", "--"), REFERENCE: ("g", "-.")}
+    for i, name in enumerate(n for n in dict.fromkeys(show) if n in ctrl):
+        u, rms = per_speed(ctrl[name])
+        color, ls = fixed.get(name, (colors[(2 * i) % 20 + (i // 10) % 2], "-"))
+        ax.plot(u, np.asarray(rms) * 1e3, marker="o", ms=3, color=color, ls=ls, label=name)
     ax.set(xlabel="flow speed u", ylabel="steady RMS midspan amplitude x 1e3",
            title="nominal grid")  # fmt: skip
     ax.legend(fontsize=7)
@@ -119,8 +121,8 @@ def figure(
     bx.axhline(ctrl[law]["mean_rms"] * 1e3, color="k", ls="--", label=law)
     bx.axhline(0.95 * ctrl[law]["mean_rms"] * 1e3, color="k", ls=":", label="5 % below the law")
     bx.axhline(ctrl[REFERENCE]["mean_rms"] * 1e3, color="g", ls="-.", label=REFERENCE)
-    bx.set(xticks=range(len(pooled)), xticklabels=[k.split(" (")[0] for k in pooled],
-           ylabel="grid-mean RMS x 1e3", title="seeds")  # fmt: skip
+    bx.set(xticks=range(len(pooled)), ylabel="grid-mean RMS x 1e3", title="seeds")
+    bx.set_xticklabels([k.split(" (")[0] for k in pooled], rotation=30, ha="right", fontsize=8)
     bx.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

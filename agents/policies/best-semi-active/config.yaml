@@ -104,6 +104,7 @@ eval:
   - 1.3
   - 1.5
 checkpoint_freq: 200000
+frame_stack: 4
 algo: ppo
 env_id: vivenv/BeamTMD-v1
 seed: 3
