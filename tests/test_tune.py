@@ -7,6 +7,7 @@ files ``agents/zoo/*.yml`` for a few thousand steps (log folder in tmp_path).
 from __future__ import annotations
 
 import csv
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -150,3 +151,21 @@ def test_a_trial_is_the_run_its_command_reproduces(tmp_path, capsys) -> None:
     plan = tune.make_plan(tune.parse_args([*argv[:-1], str(tmp_path / "unused")]))
     score = score_policy(cfg, again / "model.zip", again / "vecnormalize.pkl", plan.evaluation)
     assert score == float(row["score"])  # bit for bit: checkpoint scoring left training alone
+
+
+def test_result_rows_keep_a_trial_an_interrupt_kept_from_starting() -> None:
+    # Ctrl-C during agents.tune: Ray returns the trials that never started with config None;
+    # the summary lists them as such instead of failing on them
+    from types import SimpleNamespace as NS
+
+    from agents.tune.command import result_rows
+
+    plan = NS(seed=7, dims={"lr": NS(decode=lambda v: 10.0**v)})
+    done = NS(metrics={"final": True, "score": 2.0, "trial_id": "a", "seed": 1},
+              config={"lr": -3.0, "seed": 1}, error=None)  # fmt: skip
+    pruned = NS(metrics={"score": 3.0, "trial_id": "b"}, config={"lr": -4.0}, error=None)
+    never = NS(metrics=None, config=None, error=None)
+    rows = result_rows([never, pruned, done], plan)
+    assert [r["status"] for r in rows] == ["ok", "pruned", "not started"]
+    assert rows[0]["lr"] == pytest.approx(1e-3) and rows[0]["seed"] == 1
+    assert rows[1]["seed"] == 7 and rows[2]["lr"] == "" and math.isnan(rows[2]["score"])

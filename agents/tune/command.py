@@ -281,20 +281,36 @@ def run_tune(plan: Plan, args: TuneArgs, out: Path) -> list[dict[str, Any]]:
         tune_log.setLevel(level)
         for sig, handler in handlers.items():
             signal.signal(sig, handler)
+    return result_rows(results, plan)
+
+
+def result_rows(results: Any, plan: Plan) -> list[dict[str, Any]]:
+    """One row per trial of a Tune ``ResultGrid`` (best first); a trial an interrupt kept
+    from starting is ``not started``, not an error."""
     rows = []
     for r in results:
         m = r.metrics or {}
-        status = "failed" if r.error else ("ok" if m.get("final") else "pruned")
+        config = r.config or {}  # None for a trial an interrupt (Ctrl-C) kept from starting
+        status = (
+            "failed"
+            if r.error
+            else ("ok" if m.get("final") else "pruned" if config else "not started")
+        )
         row = {"trial": m.get("trial_id", ""), "status": status,
-               "seed": m.get("seed", r.config.get("seed", plan.seed)),
-               **{k: plan.dims[k].decode(r.config[k]) for k in plan.dims},
+               "seed": m.get("seed", config.get("seed", plan.seed)),
+               **{k: plan.dims[k].decode(config[k]) if k in config else "" for k in plan.dims},
                "score": m.get("score", math.nan), "timesteps": m.get("timesteps", 0),
                "train_s": round(m.get("train_s", math.nan), 1),
                "cpu_s": round(m.get("cpu_s", math.nan), 1),
                "node_id": m.get("node_id", ""), "run_dir": m.get("run_dir", ""),
                "error": str(r.error).strip().splitlines()[-1] if r.error else ""}  # fmt: skip
         rows.append(row)
-    return sorted(rows, key=lambda r: (r["status"] != "ok", r["score"]))
+    order = {"ok": 0, "pruned": 1, "failed": 2, "not started": 3}
+
+    def rank(r: dict[str, Any]) -> tuple[int, float]:
+        return order[r["status"]], r["score"] if math.isfinite(r["score"]) else math.inf
+
+    return sorted(rows, key=rank)
 
 
 def write_summary(rows: list[dict[str, Any]], out: Path) -> Path | None:
