@@ -85,6 +85,31 @@ def targets(name: str, ctrl: dict[str, Any], stats: dict[str, Any], law: str) ->
     }
 
 
+def suite_vs_law(path: Path, policy: str, laws: tuple[str, ...]) -> dict[str, Any]:
+    """``policy``'s change of mean RMS per condition of a robustness-suite CSV
+    (``agents.evaluate --suite robustness``), against the first law and against the better of
+    ``laws`` per condition: the mean over conditions with a 95 % bootstrap interval."""
+    from scipy import stats as sps
+
+    rms: dict[tuple[str, str], float] = {}
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            rms[r["condition"], r["controller"]] = float(r["mean_rms"])
+    conds = list(dict.fromkeys(c for c, _ in rms))
+    out: dict[str, Any] = {"conditions": len(conds), "policy": policy}
+    for label, ref in (("vs " + laws[0], lambda c: rms[c, laws[0]]),
+                       ("vs the better of " + " / ".join(laws),
+                        lambda c: min(rms[c, n] for n in laws))):  # fmt: skip
+        v = np.array([100 * (rms[c, policy] / ref(c) - 1) for c in conds])
+        ci = sps.bootstrap((v,), np.mean, n_resamples=5000, method="percentile",
+                           random_state=np.random.default_rng(0)).confidence_interval  # fmt: skip
+        out[label] = {"mean_pct": float(v.mean()), "ci_pct": [float(ci.low), float(ci.high)],
+                      "better_in": int((v < 0).sum()), "worst_pct": float(v.max()),
+                      "worst": conds[int(v.argmax())],
+                      "per_condition_pct": dict(zip(conds, v.tolist(), strict=True))}  # fmt: skip
+    return out
+
+
 def train_cost(pattern: str) -> list[dict[str, Any]]:
     out = []
     for run in sorted(glob.glob(pattern)):
@@ -133,6 +158,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--json", required=True, help="agents.evaluate results.json")
     p.add_argument("--runs", default="", help="glob of the training run directories")
+    p.add_argument("--suite", default="", help="suite.csv of agents.evaluate --suite robustness "
+                   "with --suite-policy and the scheduled laws")  # fmt: skip
+    p.add_argument("--suite-policy", default="best-semi-active")
     p.add_argument("--baseline", default=LAW)
     p.add_argument("--show", nargs="*", default=["ppo-semi-active", "ppo-v1-dr-nou"],
                    help="other controllers of the JSON to draw")  # fmt: skip
@@ -174,6 +202,15 @@ def main(argv: list[str] | None = None) -> int:
         }  # fmt: skip
     cost = train_cost(args.runs) if args.runs else []
     summary["training"] = cost
+    if args.suite:
+        laws = (args.baseline, "passive-scheduled")
+        summary["suite"] = suite_vs_law(Path(args.suite), args.suite_policy, laws)
+        for label, v in summary["suite"].items():
+            if isinstance(v, dict):
+                print(f"suite ({summary['suite']['conditions']} conditions), {args.suite_policy} "
+                      f"{label}: {v['mean_pct']:+.1f} % [{v['ci_pct'][0]:+.1f}, "
+                      f"{v['ci_pct'][1]:+.1f}], better in {v['better_in']}, worst "
+                      f"{v['worst_pct']:+.1f} % ({v['worst']})")  # fmt: skip
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     with open(out / "per_speed.csv", "w", newline="") as fh:
         w = csv.writer(fh)

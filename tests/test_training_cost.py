@@ -53,3 +53,22 @@ def test_a_run_without_evaluations_is_a_usage_error(tmp_path, capsys):
     assert not (tmp_path / "o").exists()  # nothing written
     with pytest.raises(SystemExit):
         training_cost.main(["--runs", "no-equals-sign"])
+
+
+def test_suite_change_against_the_law_and_the_better_law_per_condition(tmp_path):
+    from experiments.learning_summary import suite_vs_law
+
+    rows = ["condition,description,controller,mean_rms,worst_rms,change_vs_best_passive_pct,"
+            "n_worse_than_none,failed"]  # fmt: skip
+    table = {"a": (1.0, 2.0, 0.9), "b": (1.0, 0.5, 1.1)}  # law, other law, policy
+    for c, (law, other, pol) in table.items():
+        for name, v in (("law", law), ("other", other), ("pol", pol)):
+            rows.append(f"{c},{c},{name},{v},{v},0,0,0")
+    path = tmp_path / "suite.csv"
+    path.write_text("\n".join(rows) + "\n")
+    out = suite_vs_law(path, "pol", ("law", "other"))
+    vs_law, vs_better = out["vs law"], out["vs the better of law / other"]
+    assert vs_law["per_condition_pct"] == pytest.approx({"a": -10.0, "b": 10.0})
+    assert vs_better["per_condition_pct"] == pytest.approx({"a": -10.0, "b": 120.0})
+    assert vs_law["mean_pct"] == pytest.approx(0.0) and vs_better["worst"] == "b"
+    assert vs_law["better_in"] == 1 and vs_law["ci_pct"][0] <= 0 <= vs_law["ci_pct"][1]
