@@ -628,3 +628,19 @@ def test_force_moves_a_previous_run_aside_and_deletes_nothing(tmp_path) -> None:
     assert (tmp_path / "run.old2" / "model.zip").read_text() == "second"
     assert rundir.prepare_run_dir(tmp_path / "empty") is None  # new or empty: no force needed
     assert rundir.prepare_run_dir(tmp_path / "empty") is None
+
+
+def test_every_committed_policy_command_reproduces_its_config() -> None:
+    # command.txt must stay a reproduction when the defaults move on (the default PPO config
+    # went from 16 x 256 to 64 x 64 copies x steps: the committed commands name theirs)
+    from agents.control import policy
+    from agents.training import command as train
+
+    runs = sorted(p for p in lineup.POLICY_DIR.iterdir() if (p / "command.txt").is_file())
+    assert len(runs) >= 10
+    for run in runs:
+        argv = shlex.split((run / "command.txt").read_text().strip())
+        cfg = train.resolve(train.parse_args(argv[3:]))
+        cfg.pop("env_spec")
+        saved = {k: v for k, v in policy.read_config(run).items() if k != "env_spec"}
+        assert cfg == saved, run.name

@@ -11,10 +11,10 @@
 # squared amplitude); agents.train's "amplitude" transform (minus its RMS) has
 # no zoo counterpart, so the two are not expected to give the same policy.
 vivenv/BeamTMD-v0:
-  n_envs: 16
+  n_envs: 64
   n_timesteps: !!float 1e6
   policy: MlpPolicy
-  n_steps: 256
+  n_steps: 64
   batch_size: 512
   n_epochs: 10
   gamma: 0.99
