@@ -19,7 +19,6 @@ from test_agents_cli import TINY_EVAL, TINY_SETTINGS, seed_cache
 
 from agents.control import algorithms
 from agents.control.policy import PolicyController, ResidualPolicy
-from agents.control.policy import algorithms as classes
 from agents.evaluation import command as evaluate
 from agents.evaluation import tuning
 from agents.training import command as train
@@ -36,6 +35,11 @@ TINY = {
 COMMON = ("--env-id vivenv/BeamTMD-v1 --total-timesteps 256 --n-envs 2 --no-progress "
           "-s max_episode_steps=40 env_kwargs.warmup=0.5 policy_kwargs.net_arch=[8] "
           "eval.freq=0")  # fmt: skip
+
+
+def classes() -> dict[str, type]:
+    """Every algorithm of the table, its class loaded as the policy loader loads it."""
+    return {name: row.load_class() for name, row in algorithms.TABLE.items()}
 
 
 def _parser_choices(parse_args, argv_tail: list[str]) -> set[str] | None:

@@ -108,14 +108,11 @@ def test_config_file_gives_the_defaults(tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "run").exists()
 
 
-def test_the_teachers_nominal_condition_is_the_evaluations_design_condition() -> None:
-    # training may not import evaluation, so the teacher carries its own copy of the design
-    # condition; every field a reference reads must match ``Condition()``
+def test_no_condition_is_the_design_condition_for_a_reference() -> None:
+    # training may not import evaluation, so the teacher attaches a reference with no
+    # condition; the planner must read that as the design condition, as it reads Condition()
     from agents.evaluation.conditions import Condition
     from agents.references.planning import plant_only
-    from agents.training.imitation import _Nominal
 
-    nominal, design = _Nominal(), Condition()
-    for field in ("params", "noise", "lag", "ramp", "turbulence"):
-        assert getattr(nominal, field) == getattr(design, field), field
-    assert plant_only(nominal) and plant_only(design)
+    assert plant_only(None) and plant_only(Condition())
+    assert not plant_only(Condition(noise=0.1)) and not plant_only(Condition(lag=0.05))

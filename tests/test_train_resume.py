@@ -30,9 +30,9 @@ PPO = (f"--algo ppo --seed 4 --total-timesteps {TOTAL} --n-envs 2 --checkpoint-f
 
 
 def steps_of(model_zip: Path, algo: str = "ppo") -> int:
-    from agents.control.policy import algorithms
+    from agents.control import algorithms
 
-    return int(algorithms()[algo].load(model_zip, device="cpu").num_timesteps)
+    return int(algorithms.get(algo).load_class().load(model_zip, device="cpu").num_timesteps)
 
 
 def weights(model_zip: Path) -> np.ndarray:

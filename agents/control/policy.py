@@ -42,15 +42,6 @@ VERSIONS_FILE = "versions.json"
 ENV_SPEC_KEY = "env_spec"
 
 
-def algorithms() -> dict[str, type]:
-    """Algorithm name -> SB3 class, from the table (``agents.control.algorithms``).
-
-    An explicit map: config strings are never evaluated. Imports every class
-    (SB3 and sb3-contrib); ``algorithms_table.get(name).load_class()`` imports one.
-    """
-    return {name: row.load_class() for name, row in algorithms_table.TABLE.items()}
-
-
 def activation(name: str) -> type:
     """Activation-function name -> torch class."""
     from torch import nn

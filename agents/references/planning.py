@@ -155,8 +155,11 @@ def plant_only(condition: Any) -> bool:
     """True if ``condition`` (``agents.evaluation.conditions.Condition``) changes the plant at most.
 
     A planner on the env's model knows plant changes (they are the env's), not
-    sensor noise, actuator lag or a flow that varies on its own.
+    sensor noise, actuator lag or a flow that varies on its own. ``None`` is the
+    design condition (a caller below the evaluation, such as an imitation teacher).
     """
+    if condition is None:
+        return True
     return not (condition.noise or condition.lag or condition.ramp or condition.turbulence)
 
 

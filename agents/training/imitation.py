@@ -88,20 +88,7 @@ class _Episode:
 
     n_steps: int
     skip: int = 0
-    condition: Any = None
-
-
-@dataclass(frozen=True)
-class _Nominal:
-    """The design condition as a reference's ``plant_only`` reads it (no noise, lag, ramp or
-    turbulence). ``agents.evaluation.conditions.Condition()`` says the same, but training sits
-    below evaluation and does not import it."""
-
-    params: tuple = ()
-    noise: float = 0.0
-    lag: float = 0.0
-    ramp: Any = None
-    turbulence: float = 0.0
+    condition: Any = None  # the design condition (``planning.plant_only``)
 
 
 class Teacher:
@@ -119,7 +106,7 @@ class Teacher:
     def start(self, venv: Any, steps: int) -> None:
         self.c.bind(venv)
         if self.is_reference:  # plans over every step of the episode
-            self.c.attach(venv, range(venv.num_envs), _Episode(steps, 0, _Nominal()))
+            self.c.attach(venv, range(venv.num_envs), _Episode(steps, 0))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         a, _ = self.c.predict(obs, deterministic=True)
