@@ -50,7 +50,7 @@ LAYERS = (
     ("experiments", 5),
     ("benchmarks", 5),
 )
-HEAVY = ("torch", "ray", "optuna")
+HEAVY = ("torch", "ray", "optuna", "jax")
 
 Graph = dict[str, set[str]]
 

@@ -1,0 +1,165 @@
+"""``window_cost``: the window cost of an action history from an env copy's state, and its gradient.
+
+The cost is what ``agents`` score an episode by, ``sum(eta_mid[k]**2 for k >=
+skip)`` over the control steps ``k = 0 .. n-1`` that stepping the copy with
+``actions`` would give (``info["eta_mid"]`` after step ``k``). The env is
+only read (``get_state``); the twin (``vivenv.diff.twin``) rolls the history
+out, and ``jax.value_and_grad`` differentiates it exactly (discretise, then
+differentiate: the gradient of the discrete step, not of the ODE).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..physics.integrate import SimulationDiverged
+from .twin import StepSpec, TwinModel, rollout, step_spec, twin_model
+
+
+def _cost(tm: TwinModel, spec: StepSpec, x0, u, actions, skip):
+    _, out = rollout(tm, spec, x0, u, actions)
+    w = (jnp.arange(actions.shape[0]) >= skip).astype(jnp.float64)
+    return jnp.sum(w * out.eta_mid**2), jnp.all(out.finite)
+
+
+@functools.partial(jax.jit, static_argnums=(1,))
+def _value(tm, spec, x0, u, actions, skip):
+    return jax.vmap(_cost, (None, None, 0, 0, 0, None))(tm, spec, x0, u, actions, skip)
+
+
+@functools.partial(jax.jit, static_argnums=(1,))
+def _value_and_grad(tm, spec, x0, u, actions, skip):
+    f = jax.value_and_grad(_cost, argnums=4, has_aux=True)
+    (cost, ok), g = jax.vmap(f, (None, None, 0, 0, 0, None))(tm, spec, x0, u, actions, skip)
+    return cost, ok, g
+
+
+@functools.lru_cache(maxsize=16)
+def _model(params, spec: StepSpec) -> TwinModel:
+    return twin_model(params, spec)
+
+
+def _check_env(venv: Any):
+    cfg = getattr(venv, "config", None)
+    if cfg is None or not hasattr(venv, "get_state"):
+        raise ValueError(f"venv must be a vivenv BeamTMDVecEnv, got {type(venv).__name__}")
+    if cfg.control != "semi-active" or cfg.device != "viscous":
+        raise ValueError(
+            f"venv must be a semi-active env with the viscous damper, got control="
+            f"{cfg.control!r}, device={cfg.device!r}"
+        )
+    return cfg
+
+
+def _copies(venv: Any, i: Any) -> tuple[list[int], bool]:
+    single = isinstance(i, (int, np.integer)) and not isinstance(i, bool)
+    idx = [i] if single else i
+    if not isinstance(idx, (Sequence, np.ndarray)) or isinstance(idx, (str, bytes)):
+        raise ValueError(f"i must be a copy index or a sequence of them, got {i!r}")
+    out = []
+    for j in idx:
+        if isinstance(j, bool) or not isinstance(j, (int, np.integer)):
+            raise ValueError(f"i must hold integer copy indices, got {j!r}")
+        if not 0 <= j < venv.num_envs:
+            raise ValueError(f"i={int(j)} is out of range: the env has {venv.num_envs} copies")
+        out.append(int(j))
+    if not out:
+        raise ValueError("i must name at least one copy, got an empty sequence")
+    return out, single
+
+
+def _actions(actions: Any, n_copies: int, single: bool) -> tuple[np.ndarray, tuple[int, ...]]:
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"actions must be an array of numbers, got {actions!r}") from None
+    shape = a.shape
+    if single:
+        ok = a.ndim == 1 or (a.ndim == 2 and shape[1] == 1)
+        want = "(n,) or (n, 1)"
+    else:
+        ok = a.ndim == 2 and shape[0] == n_copies or (a.ndim == 3 and a.shape[2] == 1)
+        ok = ok and shape[0] == n_copies
+        want = f"({n_copies}, n)"
+    if not ok or a.size == 0:
+        raise ValueError(f"actions must have shape {want}, got {shape}")
+    a = a.reshape(n_copies, -1)
+    if not np.all(np.isfinite(a)):
+        raise ValueError("actions must be finite")
+    if np.any(np.abs(a) > 1.0):
+        worst = float(a.flat[np.argmax(np.abs(a))])
+        raise ValueError(f"actions must lie in [-1, 1] (the env's action units), got {worst!r}")
+    return a, shape
+
+
+def window_cost(venv: Any, i: Any, actions: Any, skip: int = 0, grad: bool = True):
+    """The window cost of ``actions`` from copy ``i``'s current state, and its gradient.
+
+    Parameters
+    ----------
+    venv : BeamTMDVecEnv
+        A semi-active env with the viscous damper (v0 or v1 range, any flow
+        speed); only read (``get_state``), never stepped.
+    i : int or sequence of int
+        The copy, or several copies evaluated in one batched call.
+    actions : array, shape (n,) or (n, 1); (len(i), n) for several copies
+        The action history in the env's units, each in [-1, 1].
+    skip : int
+        First scored step: the cost is ``sum(eta_mid[k]**2 for k >= skip)``.
+    grad : bool
+        Also return the gradient with respect to ``actions``.
+
+    Returns
+    -------
+    cost : float, or ndarray (len(i),)
+    grad : ndarray of the shape of ``actions``, or None if ``grad=False``
+
+    Raises
+    ------
+    ValueError
+        On a bad argument (one line naming it).
+    SimulationDiverged
+        If the history makes the state non-finite (never returned as a cost).
+    """
+    _check_env(venv)
+    idx, single = _copies(venv, i)
+    a, shape = _actions(actions, len(idx), single)
+    n = a.shape[1]
+    if isinstance(skip, bool) or not isinstance(skip, (int, np.integer)) or not 0 <= skip < n:
+        raise ValueError(f"skip must be an integer in [0, {n - 1}], got {skip!r}")
+    if not isinstance(grad, (bool, np.bool_)):
+        raise ValueError(f"grad must be a bool, got {grad!r}")
+    states = [venv.get_state(j) for j in idx]
+    cfgs = [_copy_config(venv, j) for j in idx]
+    if any(c != cfgs[0] for c in cfgs[1:]):
+        raise ValueError("i must name copies of one plant (per-copy plants are not batched)")
+    spec = step_spec(cfgs[0])
+    tm = _model(cfgs[0].params, spec)
+    x0 = jnp.asarray(np.stack([s["x"] for s in states]))
+    u = jnp.asarray([float(s["flow_speed"]) for s in states])
+    aj = jnp.asarray(a)
+    if grad:
+        cost, ok, g = _value_and_grad(tm, spec, x0, u, aj, int(skip))
+    else:
+        cost, ok = _value(tm, spec, x0, u, aj, int(skip))
+        g = None
+    ok = np.asarray(ok)
+    if not ok.all():
+        bad = [idx[k] for k in np.flatnonzero(~ok)]
+        raise SimulationDiverged(f"the action history makes copy {bad[0]}'s state non-finite")
+    cost = np.asarray(cost)
+    if g is not None:
+        g = np.asarray(g).reshape(shape)
+    return (float(cost[0]) if single else cost), g
+
+
+def _copy_config(venv: Any, j: int):
+    """Copy ``j``'s ``EnvConfig``: its own under per-copy plants (``batch_percopy``)."""
+    rows = getattr(getattr(venv, "_batch", None), "rows", None)
+    return venv.config if rows is None else rows[j].config
