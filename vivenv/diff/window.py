@@ -159,6 +159,39 @@ def window_cost(venv: Any, i: Any, actions: Any, skip: int = 0, grad: bool = Tru
     return (float(cost[0]) if single else cost), g
 
 
+#: Batch sizes the batched programs are compiled for (a batch is padded up to the next):
+#: a search whose batch shrinks as problems end compiles a few programs, not one per size.
+BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
+
+
+def batch_cost(cfg, x0, u, actions, skip: int, grad: bool = True):
+    """``window_cost`` on arrays: copies' states ``x0`` (Q, n_state), speeds ``u`` (Q,).
+
+    For callers that already hold the states (the references): no validation
+    beyond the shapes; ``actions`` (Q, n) in [-1, 1]; the batch is padded to a
+    size of ``BUCKETS``. Returns ``(cost (Q,), grad (Q, n) or None, finite (Q,))``.
+    """
+    x0, u = np.asarray(x0, np.float64), np.asarray(u, np.float64)
+    a = np.asarray(actions, np.float64)
+    Q = a.shape[0]
+    size = next((b for b in BUCKETS if b >= Q), Q)
+    pad = size - Q
+    if pad:
+        x0 = np.concatenate([x0, np.repeat(x0[:1], pad, 0)])
+        u = np.concatenate([u, np.repeat(u[:1], pad)])
+        a = np.concatenate([a, np.repeat(a[:1], pad, 0)])
+    spec = step_spec(cfg)
+    tm = _model(cfg.params, spec)
+    if grad:
+        cost, ok, g = _value_and_grad(tm, spec, jnp.asarray(x0), jnp.asarray(u), jnp.asarray(a),
+                                      int(skip))  # fmt: skip
+        g = np.asarray(g)[:Q]
+    else:
+        cost, ok = _value(tm, spec, jnp.asarray(x0), jnp.asarray(u), jnp.asarray(a), int(skip))
+        g = None
+    return np.asarray(cost)[:Q], g, np.asarray(ok)[:Q]
+
+
 def _copy_config(venv: Any, j: int):
     """Copy ``j``'s ``EnvConfig``: its own under per-copy plants (``batch_percopy``)."""
     rows = getattr(getattr(venv, "_batch", None), "rows", None)
