@@ -54,3 +54,16 @@ register(
         reference=True,
     )
 )
+# L-BFGS-B to convergence on the exact gradient of the JAX twin (vivenv.diff, the diff
+# extra), started from the law, optimal, mpc, optimal-gradient (where cached) and random
+# bang-bang histories. In the main job through its committed histories; any other grid
+# computes them (docs/optimality.md gives the cost).
+register(
+    ControllerSpec(
+        "optimal-adjoint",
+        "agents.references.adjoint:build",
+        needs_tuning=True,
+        constants_of=WARM_START_LAW,
+        reference=True,
+    )
+)

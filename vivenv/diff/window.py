@@ -159,9 +159,10 @@ def window_cost(venv: Any, i: Any, actions: Any, skip: int = 0, grad: bool = Tru
     return (float(cost[0]) if single else cost), g
 
 
-#: Batch sizes the batched programs are compiled for (a batch is padded up to the next):
-#: a search whose batch shrinks as problems end compiles a few programs, not one per size.
-BUCKETS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512)
+#: Batch sizes ``batch_cost`` compiles for (a batch is padded up to the next; past the
+#: last, to a multiple of it): a search whose batch shrinks as problems end compiles a
+#: few programs, not one per size.
+BUCKETS = (8, 16, 32, 48, 64, 96, 128, 160, 192, 256, 384, 512)
 
 
 def batch_cost(cfg, x0, u, actions, skip: int, grad: bool = True):
@@ -174,7 +175,8 @@ def batch_cost(cfg, x0, u, actions, skip: int, grad: bool = True):
     x0, u = np.asarray(x0, np.float64), np.asarray(u, np.float64)
     a = np.asarray(actions, np.float64)
     Q = a.shape[0]
-    size = next((b for b in BUCKETS if b >= Q), Q)
+    top = BUCKETS[-1]
+    size = next((b for b in BUCKETS if b >= Q), -(-Q // top) * top)
     pad = size - Q
     if pad:
         x0 = np.concatenate([x0, np.repeat(x0[:1], pad, 0)])
