@@ -92,6 +92,7 @@ nav:
       - vivenv.envs: api/envs.md
       - vivenv.wrappers: api/wrappers.md
       - vivenv.vector: api/vector.md
+      - vivenv.diff: api/diff.md
       - agents: api/agents.md
       - agents.registry: api/agents_registry.md
       - agents.control: api/agents_control.md

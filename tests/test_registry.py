@@ -42,7 +42,7 @@ def test_the_table_holds_every_family_once() -> None:
     for name in ("best-passive", "groundhook-hybrid", "kc-retuning", "lqg", "optimal",
                  "mr-lyapunov"):  # fmt: skip
         assert registry.known(name)
-    assert registry.REFERENCES == ("optimal", "mpc", "optimal-gradient")
+    assert registry.REFERENCES == ("optimal", "mpc", "optimal-gradient", "optimal-adjoint")
     for spec in registry.specs():
         assert spec.device in registry.DEVICES
         assert spec.control_class in registry.CONTROL_CLASSES

@@ -51,6 +51,8 @@ from .planning import Planner
 
 #: Bump when the search code here changes its results (part of the cache key).
 ADJOINT_VERSION = 1
+#: Seconds between two writes of the journal (each write is the whole journal).
+JOURNAL_EVERY = 60.0
 
 
 @dataclass(frozen=True)
@@ -215,6 +217,8 @@ class OptimalAdjoint(Reference):
         given = self._starts(states)
         key = self.cache_key(states)
         journal = None if self.cache is None else journal_path(self.cache.path, key)
+        if self.log is not None and journal is not None:
+            self.log(f"optimal-adjoint: {len(states)} episodes, journal {journal}")
         self.result = optimise_adjoint(
             states, self.venv, self.law, self.settings, self.options, given, self.log, journal
         )
@@ -240,7 +244,14 @@ class OptimalAdjoint(Reference):
 
 
 def journal_path(cache_file: Path, key: dict[str, Any]) -> Path:
-    """Where the run of cache ``key`` keeps its journal: beside the cache file."""
+    """Where the run of cache ``key`` keeps its journal: beside the cache file.
+
+    The budget (``evaluations``) is left out of the name: the search does not
+    depend on it until it ends, so a run with a larger (or smaller) budget
+    resumes from the journal of another, bit for bit up to where they part.
+    """
+    key = json.loads(json.dumps(key))
+    key.get("options", {}).pop("evaluations", None)
     digest = hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
     return cache_file.with_name(f"optimal-adjoint-journal-{digest}.npz")
 
@@ -324,12 +335,17 @@ def optimise_adjoint(
     if replay is not None and log is not None:
         log(f"optimal-adjoint: resuming from {journal} ({sum(map(len, replay))} evaluations)")
 
+    saved = [time.perf_counter()]
+
     def report(ls: Lockstep) -> None:
         for p in range(E * S):
             if len(trails[p]) < ls.used[p]:
                 trails[p].append(float(ls.best[p]))
-        if journal is not None and ls.used.sum() > ls.replayed:
+        # the whole journal is rewritten: at most every JOURNAL_EVERY seconds
+        live = ls.used.sum() > ls.replayed
+        if journal is not None and live and time.perf_counter() - saved[0] > JOURNAL_EVERY:
             save_journal(journal, ls.journal)
+            saved[0] = time.perf_counter()
         if log is None or ls.batches % 10:
             return
         best = ls.best.reshape(E, S).min(axis=1)
