@@ -76,8 +76,12 @@ def replays(names: Sequence[str], tuned: dict, settings: Any) -> dict[str, np.nd
     from agents.evaluation.rollout import rollout
     from agents.registry import make_controller
 
-    return {n: np.array([r["rms"] for r in rollout(make_controller(n, tuned), settings)])
-            for n in names}  # fmt: skip
+    return {n: episode_rms(rollout(make_controller(n, tuned), settings)) for n in names}
+
+
+def episode_rms(rows: Sequence[dict]) -> np.ndarray:
+    """Every episode's RMS, in the order of the evaluated copies (speed-major)."""
+    return np.concatenate([r["rms_episodes"] for r in rows])
 
 
 def tables(settings: Any, res: Any, rms: np.ndarray, others: dict[str, np.ndarray]):
@@ -156,11 +160,13 @@ def main(argv: Sequence[str] | None = None) -> Run:
         log = lambda line: print(line, flush=True)  # noqa: E731
         tuned = lookup(EvalSettings(), log=log)
         c = reference(args, run, tuned, log)
-        rms = np.array([r["rms"] for r in rollout(c, settings)])
+        rms = episode_rms(rollout(c, settings))
         res = c.result
         if res is None:
             raise SystemExit(f"{NAME}: {run.out / 'histories.json'} already holds these "
                              "histories; use another --out")  # fmt: skip
+        np.savez(run.out / "result.npz", rms=rms, **{k: np.asarray(v) for k, v in
+                                                      asdict(res).items()})  # fmt: skip
         names = [] if args.quick else ["optimal-gradient", "optimal",
                                         "groundhook-hybrid-scheduled"]  # fmt: skip
         others = replays(names, tuned, settings)
