@@ -128,8 +128,8 @@ def _config(kwargs: dict[str, Any]) -> C.EnvConfig:
             raise ValueError(f"render_mode={value!r} is not supported by BeamTMDGymnax: "
                              "only None")  # fmt: skip
         if name not in allowed | {"privileged", "render_mode"}:
-            raise ValueError(f"{name!r} is not a keyword argument of the env; allowed: "
-                             f"{sorted(allowed | {'flow_speed_range', 'max_episode_steps'})}")  # fmt: skip
+            known = sorted(allowed | {"flow_speed_range", "max_episode_steps"})
+            raise ValueError(f"{name!r} is not a keyword argument of the env; allowed: {known}")
     kw = {k: v for k, v in kwargs.items() if k not in ("privileged", "render_mode")}
     control = kw.get("control", "semi-active")
     if control != "semi-active":
@@ -332,11 +332,11 @@ class BeamTMDGymnax(environment.Environment[EnvState, EnvParams]):
             raise ValueError(f"snapshot['x'] must be {self.n_state} finite numbers, got "
                              f"shape {x.shape}")  # fmt: skip
         aux = np.asarray(snapshot["aux"], dtype=np.float64)
+        u = V.nonnegative("snapshot['flow_speed']", snapshot["flow_speed"])
         return EnvState(
             time=jnp.asarray(V.integer("snapshot['steps']", snapshot["steps"], 0), jnp.int32),
             x=jnp.asarray(x),
-            flow_speed=jnp.asarray(V.nonnegative("snapshot['flow_speed']",
-                                                 snapshot["flow_speed"]), jnp.float64),  # fmt: skip
+            flow_speed=jnp.asarray(u, jnp.float64),
             action=jnp.asarray(np.clip(float(snapshot["action"]), -1.0, 1.0), jnp.float64),
             damping=jnp.asarray(aux[AX_DAMPING], jnp.float64),
             warmup_diverged=jnp.asarray(bool(snapshot.get("warmup_diverged", False))),
