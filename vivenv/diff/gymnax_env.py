@@ -146,7 +146,7 @@ def _config(kwargs: dict[str, Any]) -> C.EnvConfig:
     return C.make_config(**kw)
 
 
-class BeamTMDGymnax(environment.Environment[EnvState, EnvParams]):
+class BeamTMDGymnax(environment.Environment):
     """The semi-active beam-TMD env as a gymnax environment (module docstring).
 
     Parameters
@@ -289,7 +289,11 @@ class BeamTMDGymnax(environment.Environment[EnvState, EnvParams]):
         return self._obs32(v)
 
     def is_terminated(self, state: EnvState, params: EnvParams | None = None) -> jax.Array:
-        """The last step diverged (rolled back): the episode is over."""
+        """The last step diverged (rolled back): the episode is over (not the time limit)."""
+        return state.diverged
+
+    def is_terminal(self, state: EnvState, params: EnvParams | None = None) -> jax.Array:
+        """``is_terminated`` (gymnax's legacy name)."""
         return state.diverged
 
     # ------------------------------------------------------------- starting states
