@@ -66,8 +66,9 @@ def numba_rate(B: int, seconds: float) -> tuple[float, float]:
 def gymnax_per_call(env, B: int, seconds: float) -> tuple[float, tuple[float, float]]:
     """(compile seconds, rates) of ``jit(vmap(env.step))`` called once per env step."""
     params = env.default_params
-    keys = jax.random.split(jax.random.key(0), (8, B))
-    actions = jax.random.uniform(jax.random.key(1), (8, B, 1), jnp.float32, -1.0, 1.0)
+    # separate arrays, made before the clock starts: indexing one would be an op per call
+    keys = list(jax.random.split(jax.random.key(0), (8, B)))
+    actions = list(jax.random.uniform(jax.random.key(1), (8, B, 1), jnp.float32, -1.0, 1.0))
     _, state = jax.jit(jax.vmap(env.reset, (0, None)))(keys[0], params)
     step = jax.jit(jax.vmap(env.step, (0, 0, 0, None)))
     t = time.perf_counter()
@@ -119,6 +120,7 @@ def main() -> None:
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024], metavar="B")
     parser.add_argument("--quick", action="store_true", help="0.5 s per case, 20-step scans")
     args = parser.parse_args()
+    start = time.perf_counter()
     if args.quick:
         args.seconds, args.scan = 0.5, 20
     print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}; jax {jax.__version__} "
@@ -139,11 +141,12 @@ def main() -> None:
               f"scan of {args.scan}", flush=True)  # fmt: skip
     print("\nenv-steps per second, wall (per CPU-second in brackets)")
     print(f"{'B':>5s} {'numba BeamTMDVecEnv':>26s} {'gymnax jit(vmap) per call':>28s} "
-          f"{'gymnax in scan':>26s} {'scan/numba':>11s}")  # fmt: skip
+          f"{'gymnax in scan':>26s} {'scan/numba wall (CPU)':>22s}")  # fmt: skip
     for B, numba, per_call, in_scan in rows:
         print(f"{B:>5d} {numba[0]:12,.0f} ({numba[1]:11,.0f}) {per_call[0]:14,.0f} "
               f"({per_call[1]:11,.0f}) {in_scan[0]:12,.0f} ({in_scan[1]:11,.0f}) "
-              f"{in_scan[0] / numba[0]:10.2f}x")  # fmt: skip
+              f"{in_scan[0] / numba[0]:13.2f}x ({in_scan[1] / numba[1]:.2f}x)")  # fmt: skip
+    print(f"\nwhole run {time.perf_counter() - start:.0f} s")
 
 
 if __name__ == "__main__":

@@ -56,7 +56,7 @@ from gymnax.environments import environment, spaces
 
 from .. import validation as V
 from ..envs import config as C
-from ..envs.row_step import AX_DAMPING, MAX_COST
+from ..envs.row_step import AX_ACTION, AX_DAMPING, MAX_COST, N_AUX
 from ..physics.model import M_PHI_MID, M_PHI_TMD, assemble
 from . import twin as T
 
@@ -327,8 +327,9 @@ class BeamTMDGymnax(environment.Environment):
         """The ``EnvState`` of a numba env's ``get_state()`` snapshot (same settings).
 
         ``BeamTMDEnv.get_state()`` or ``BeamTMDVecEnv.get_state(i)``: the model
-        state, flow speed, applied action and damping, step count and a
-        pending warm-up divergence; the random generator's state has no
+        state, flow speed, the applied (clipped) action and damping of its
+        last step or reset (``aux``), step count and a pending warm-up
+        divergence; the random generator's state has no
         counterpart (the JAX key replaces it).
         """
         x = np.asarray(snapshot["x"], dtype=np.float64)
@@ -336,12 +337,15 @@ class BeamTMDGymnax(environment.Environment):
             raise ValueError(f"snapshot['x'] must be {self.n_state} finite numbers, got "
                              f"shape {x.shape}")  # fmt: skip
         aux = np.asarray(snapshot["aux"], dtype=np.float64)
+        if aux.shape != (N_AUX,):
+            raise ValueError(f"snapshot['aux'] must have shape ({N_AUX},), got {aux.shape}: "
+                             "pass what get_state() returned")  # fmt: skip
         u = V.nonnegative("snapshot['flow_speed']", snapshot["flow_speed"])
         return EnvState(
             time=jnp.asarray(V.integer("snapshot['steps']", snapshot["steps"], 0), jnp.int32),
             x=jnp.asarray(x),
             flow_speed=jnp.asarray(u, jnp.float64),
-            action=jnp.asarray(np.clip(float(snapshot["action"]), -1.0, 1.0), jnp.float64),
+            action=jnp.asarray(aux[AX_ACTION], jnp.float64),  # applied, clipped (measure_row)
             damping=jnp.asarray(aux[AX_DAMPING], jnp.float64),
             warmup_diverged=jnp.asarray(bool(snapshot.get("warmup_diverged", False))),
             diverged=jnp.asarray(int(snapshot.get("status", 0)) != 0 and snapshot["steps"] > 0),
