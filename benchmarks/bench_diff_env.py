@@ -20,11 +20,13 @@ may use both cores, numba's serial kernel one). Prints; asserts nothing
 
 The gymnax ``step`` computes a reset for every copy at every step and keeps
 it where an episode ended (``jax.lax.select``): with ``warmup > 0`` that
-reset integrates the warm-up each step; the default here is
-``warmup=0`` on both sides.
+reset integrates the warm-up each step. The default here is ``warmup=0`` on
+both sides; ``--warmup 25 --batch-step`` measures the scan with
+``env.step_batch``, which computes the resets only on steps where an
+episode ended (the numba env warms up only then too).
 
-Run: ``python benchmarks/bench_diff_env.py [--seconds 2] [--scan 50] [--batches 1 64 1024]``
-(``--quick``: 0.5 s per case, 20 steps per scan).
+Run: ``python benchmarks/bench_diff_env.py [--seconds 2] [--scan 50] [--batches 1 64 1024]
+[--warmup T] [--batch-step]`` (``--quick``: 0.5 s per case, 20 steps per scan).
 """
 
 from __future__ import annotations
@@ -51,8 +53,8 @@ def rates(count: float, start: np.ndarray) -> tuple[float, float]:
     return count / wall, count / cpu
 
 
-def numba_rate(B: int, seconds: float) -> tuple[float, float]:
-    venv = BeamTMDVecEnv(B, seed=0)
+def numba_rate(B: int, seconds: float, warmup: float) -> tuple[float, float]:
+    venv = BeamTMDVecEnv(B, seed=0, warmup=warmup)
     venv.reset()
     actions = np.random.default_rng(0).uniform(-1, 1, (8, B, 1)).astype(np.float32)
     venv.step(actions[0])  # warm (numba compiles or loads its cache)
@@ -82,10 +84,15 @@ def gymnax_per_call(env, B: int, seconds: float) -> tuple[float, tuple[float, fl
     return compile_s, rates(n * B, t0)
 
 
-def gymnax_in_scan(env, B: int, seconds: float, length: int) -> tuple[float, tuple[float, float]]:
-    """(compile seconds, rates) of ``length`` steps of ``vmap(env.step)`` in one jitted scan."""
+def gymnax_in_scan(
+    env, B: int, seconds: float, length: int, batch_step: bool
+) -> tuple[float, tuple[float, float]]:
+    """(compile seconds, rates) of ``length`` steps of ``vmap(env.step)`` in one jitted scan.
+
+    ``batch_step``: ``env.step_batch`` instead (the resets computed only when one is due).
+    """
     params = env.default_params
-    step = jax.vmap(env.step, (0, 0, 0, None))
+    step = env.step_batch if batch_step else jax.vmap(env.step, (0, 0, 0, None))
 
     @jax.jit
     def run(key, state):
@@ -119,6 +126,12 @@ def main() -> None:
     parser.add_argument("--scan", type=int, default=50, help="env steps per jitted scan call")
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024], metavar="B")
     parser.add_argument("--quick", action="store_true", help="0.5 s per case, 20-step scans")
+    parser.add_argument("--warmup", type=float, default=0.0, help="warm-up time of both envs")
+    parser.add_argument(
+        "--batch-step",
+        action="store_true",
+        help="scan env.step_batch (resets only when due) instead of vmap(env.step)",
+    )
     args = parser.parse_args()
     start = time.perf_counter()
     if args.quick:
@@ -126,22 +139,23 @@ def main() -> None:
     print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}; jax {jax.__version__} "
           f"on {jax.devices()[0].platform}")  # fmt: skip
     t = time.perf_counter()
-    env = D.BeamTMDGymnax()
+    env = D.BeamTMDGymnax(warmup=args.warmup)
     print(
         f"BeamTMDGymnax() built in {time.perf_counter() - t:.2f} s (the twin's level table); "
         f"{env.config.n_sub} integration steps per env step, warmup {env.config.warmup:g}"
     )
     rows = []
     for B in args.batches:
-        numba = numba_rate(B, args.seconds)
+        numba = numba_rate(B, args.seconds, args.warmup)
         c_call, per_call = gymnax_per_call(env, B, args.seconds)
-        c_scan, in_scan = gymnax_in_scan(env, B, args.seconds, args.scan)
+        c_scan, in_scan = gymnax_in_scan(env, B, args.seconds, args.scan, args.batch_step)
         rows.append((B, numba, per_call, in_scan))
         print(f"  B={B}: compile (or cache load) {c_call:.1f} s per call, {c_scan:.1f} s "
               f"scan of {args.scan}", flush=True)  # fmt: skip
     print("\nenv-steps per second, wall (per CPU-second in brackets)")
+    scan = "gymnax step_batch in scan" if args.batch_step else "gymnax in scan"
     print(f"{'B':>5s} {'numba BeamTMDVecEnv':>26s} {'gymnax jit(vmap) per call':>28s} "
-          f"{'gymnax in scan':>26s} {'scan/numba wall (CPU)':>22s}")  # fmt: skip
+          f"{scan:>26s} {'scan/numba wall (CPU)':>22s}")  # fmt: skip
     for B, numba, per_call, in_scan in rows:
         print(f"{B:>5d} {numba[0]:12,.0f} ({numba[1]:11,.0f}) {per_call[0]:14,.0f} "
               f"({per_call[1]:11,.0f}) {in_scan[0]:12,.0f} ({in_scan[1]:11,.0f}) "

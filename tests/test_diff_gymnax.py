@@ -9,7 +9,8 @@ back the same way; its warm-up from the same drawn state is the numba
 env's; the gradient of a step's reward is the numba env's central
 difference. The gymnax API: spaces, dtypes, ``jit(vmap)`` over copies with
 different flow speeds (one drawn from a range), auto-reset at the time
-limit, one-line errors on refused settings. Compiles are few: one episode
+limit (``step_batch``, which computes resets only when one is due, equal to
+``vmap(step)``), one-line errors on refused settings. Compiles are few: one episode
 scan, one warm-up, one step gradient, one batched episode.
 """
 
@@ -147,14 +148,22 @@ def test_gymnax_api_vmap_over_flow_speeds_truncation_and_bad_settings():
         k0, k1 = jax.random.split(key)
         obs0, s0 = jax.vmap(env.reset)(jax.random.split(k0, 3), P)
 
-        def body(s, k):
+        def pick(o, s, r, te, tr, info):
+            return o, s.time, s.flow_speed, r, te, tr, info["final_observation"]
+
+        def body(carry, k):
             a = jnp.full((3, 1), 0.5, jnp.float32)
-            o, s, r, te, tr, info = jax.vmap(env.step)(jax.random.split(k, 3), s, a, P)
-            return s, (o, s.time, s.flow_speed, r, te, tr, info["final_observation"])
+            keys = jax.random.split(k, 3)
+            looped = jax.vmap(env.step)(keys, carry[0], a, P)
+            batched = env.step_batch(keys, carry[1], a, P)  # resets only when one is due
+            return (looped[1], batched[1]), (pick(*looped), pick(*batched))
 
-        return obs0, s0, jax.lax.scan(body, s0, jax.random.split(k1, n))[1]
+        return obs0, s0, jax.lax.scan(body, (s0, s0), jax.random.split(k1, n))[1]
 
-    obs0, s0, (obs, time, u, rew, term, trunc, final) = episode(jax.random.key(7))
+    obs0, s0, (looped, batched) = episode(jax.random.key(7))
+    obs, time, u, rew, term, trunc, final = looped
+    for got, want in zip(batched, looped, strict=True):  # step_batch is vmap(step), bit for bit
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
     assert isinstance(s0, EnvState) and s0.x.shape == (3, env.n_state)
     assert s0.x.dtype == jnp.float64 and s0.time.dtype == jnp.int32
     assert obs0.shape == (3, 6) and obs0.dtype == jnp.float32 and obs.shape == (n, 3, 6)

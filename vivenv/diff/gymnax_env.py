@@ -283,6 +283,42 @@ class BeamTMDGymnax(environment.Environment):
         obs, new = self._apply_transition_gradient_policy(self._obs32(v), new)
         return obs, new, (-cost).astype(jnp.float32), terminated, info
 
+    @functools.partial(jax.jit, static_argnames=("self",))
+    def step_batch(
+        self, keys: jax.Array, state: EnvState, action: Any, params: EnvParams | None = None
+    ) -> tuple[jax.Array, EnvState, jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
+        """``jax.vmap(env.step)`` over a batch, computing the resets only when one is due.
+
+        ``keys`` (B,), ``state`` and ``action`` (B, 1) batched; ``params``
+        shared or batched. The result is ``vmap(env.step)``'s (same keys, same
+        numbers), but gymnax's ``step`` computes a reset for every copy at
+        every step, which with ``warmup > 0`` integrates the warm-up each
+        step; here the batch computes its resets (all copies, kept where an
+        episode ended) only on steps where some episode ended
+        (``lax.cond`` on the batch, outside any ``vmap``).
+        """
+        params = self.default_params if params is None else params
+        B = keys.shape[0]
+        params = jax.tree.map(lambda p: jnp.broadcast_to(jnp.asarray(p), (B,)), params)
+        k_step, k_reset = jax.vmap(jax.random.split, out_axes=1)(keys)
+        obs_st, st, reward, terminated, info = jax.vmap(self.step_env)(k_step, state, action,
+                                                                      params)  # fmt: skip
+        truncated = jax.vmap(self.is_truncated)(st, params)
+        done = terminated | truncated
+
+        def with_resets(_):
+            obs_re, st_re = jax.vmap(self.reset_env)(k_reset, params)
+
+            def pick(new, old):
+                return jnp.where(done.reshape((B,) + (1,) * (new.ndim - 1)), new, old)
+
+            return jax.tree.map(pick, (obs_re, st_re), (obs_st, st))
+
+        obs, st_out = jax.lax.cond(jnp.any(done), with_resets, lambda _: (obs_st, st), None)
+        info = {**info, "terminated": terminated, "truncated": truncated,
+                "final_observation": obs_st}  # fmt: skip
+        return obs, st_out, reward, terminated, truncated, info
+
     def get_obs(self, state: EnvState, params: EnvParams | None = None, key: Any = None):
         """The float32 observation of ``state`` (what reset and step return with it)."""
         v, _ = self._measure(state.x, state.flow_speed, state.damping, state.action)
