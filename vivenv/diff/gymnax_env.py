@@ -38,7 +38,9 @@ under ``vmap`` (the flow speed, its range, the episode length) in
 ``EnvParams``; the env object holds only the validated settings and the
 twin's constant arrays. ``state_from_snapshot`` builds an ``EnvState`` from a
 numba env's ``get_state()``; ``reset_to`` starts (and warms up) from a given
-model state.
+model state. gymnax's auto-reset ``step`` computes every copy's reset at
+every step (with ``warmup > 0``, the whole warm-up); ``step_batch`` is
+``vmap(step)`` with the resets computed only on steps where one is due.
 """
 
 from __future__ import annotations
