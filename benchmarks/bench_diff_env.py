@@ -22,8 +22,10 @@ The gymnax ``step`` computes a reset for every copy at every step and keeps
 it where an episode ended (``jax.lax.select``): with ``warmup > 0`` that
 reset integrates the warm-up each step. The default here is ``warmup=0`` on
 both sides; ``--warmup 25 --batch-step`` measures the scan with
-``env.step_batch``, which computes the resets only on steps where an
-episode ended (the numba env warms up only then too).
+``env.step_batch`` (per call and in the scan), which computes the resets
+only on steps where an episode ended (the numba env warms up only then
+too). ``--warmup 25`` without it is slow: every step integrates every
+copy's warm-up.
 
 Run: ``python benchmarks/bench_diff_env.py [--seconds 2] [--scan 50] [--batches 1 64 1024]
 [--warmup T] [--batch-step]`` (``--quick``: 0.5 s per case, 20 steps per scan).
@@ -65,14 +67,16 @@ def numba_rate(B: int, seconds: float, warmup: float) -> tuple[float, float]:
     return rates(n * B, t0)
 
 
-def gymnax_per_call(env, B: int, seconds: float) -> tuple[float, tuple[float, float]]:
-    """(compile seconds, rates) of ``jit(vmap(env.step))`` called once per env step."""
+def gymnax_per_call(
+    env, B: int, seconds: float, batch_step: bool
+) -> tuple[float, tuple[float, float]]:
+    """(compile seconds, rates) of ``jit(vmap(env.step))`` (or ``step_batch``) once per step."""
     params = env.default_params
     # separate arrays, made before the clock starts: indexing one would be an op per call
     keys = list(jax.random.split(jax.random.key(0), (8, B)))
     actions = list(jax.random.uniform(jax.random.key(1), (8, B, 1), jnp.float32, -1.0, 1.0))
     _, state = jax.jit(jax.vmap(env.reset, (0, None)))(keys[0], params)
-    step = jax.jit(jax.vmap(env.step, (0, 0, 0, None)))
+    step = env.step_batch if batch_step else jax.jit(jax.vmap(env.step, (0, 0, 0, None)))
     t = time.perf_counter()
     jax.block_until_ready(step(keys[0], state, actions[0], params))
     compile_s = time.perf_counter() - t
@@ -147,15 +151,18 @@ def main() -> None:
     rows = []
     for B in args.batches:
         numba = numba_rate(B, args.seconds, args.warmup)
-        c_call, per_call = gymnax_per_call(env, B, args.seconds)
+        c_call, per_call = gymnax_per_call(env, B, args.seconds, args.batch_step)
         c_scan, in_scan = gymnax_in_scan(env, B, args.seconds, args.scan, args.batch_step)
         rows.append((B, numba, per_call, in_scan))
         print(f"  B={B}: compile (or cache load) {c_call:.1f} s per call, {c_scan:.1f} s "
               f"scan of {args.scan}", flush=True)  # fmt: skip
     print("\nenv-steps per second, wall (per CPU-second in brackets)")
-    scan = "gymnax step_batch in scan" if args.batch_step else "gymnax in scan"
-    print(f"{'B':>5s} {'numba BeamTMDVecEnv':>26s} {'gymnax jit(vmap) per call':>28s} "
-          f"{scan:>26s} {'scan/numba wall (CPU)':>22s}")  # fmt: skip
+    if args.batch_step:
+        call, scan = "gymnax step_batch per call", "step_batch in scan"
+    else:
+        call, scan = "gymnax jit(vmap) per call", "gymnax in scan"
+    ratio = "scan/numba wall (CPU)"
+    print(f"{'B':>5s} {'numba BeamTMDVecEnv':>26s} {call:>28s} {scan:>26s} {ratio:>22s}")
     for B, numba, per_call, in_scan in rows:
         print(f"{B:>5d} {numba[0]:12,.0f} ({numba[1]:11,.0f}) {per_call[0]:14,.0f} "
               f"({per_call[1]:11,.0f}) {in_scan[0]:12,.0f} ({in_scan[1]:11,.0f}) "

@@ -208,3 +208,12 @@ def test_refused_settings_are_one_line_errors(kwargs, match):
     with pytest.raises(ValueError, match=match) as err:
         BeamTMDGymnax(**kwargs)
     assert "\n" not in str(err.value)
+
+
+def test_the_docstring_example_runs():
+    import doctest
+
+    from vivenv.diff import gymnax_env
+
+    result = doctest.testmod(gymnax_env)
+    assert result.attempted >= 4 and result.failed == 0
