@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import vivenv.diff as D  # turns on float64 in JAX (before any array is made), as the env needs
+from vivenv.diff import BeamTMDGymnax  # turns on float64 in JAX (before any array is made)
 from vivenv.vector import BeamTMDVecEnv
 
 
@@ -143,7 +143,7 @@ def main() -> None:
     print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.2f}; jax {jax.__version__} "
           f"on {jax.devices()[0].platform}")  # fmt: skip
     t = time.perf_counter()
-    env = D.BeamTMDGymnax(warmup=args.warmup)
+    env = BeamTMDGymnax(warmup=args.warmup)
     print(
         f"BeamTMDGymnax() built in {time.perf_counter() - t:.2f} s (the twin's level table); "
         f"{env.config.n_sub} integration steps per env step, warmup {env.config.warmup:g}"
