@@ -37,7 +37,12 @@ KW = dict(flow_speed=1.0, warmup=25.0, observation="full", include_flow_speed=Tr
 
 
 def f32_close(got, want) -> None:
-    """Equal to float32 rounding (a last-bit flip of float64 values 1e-15 apart allowed)."""
+    """Equal to float32 rounding of the largest entry.
+
+    Per entry would be too strict: the antisymmetric modes (``y_2``, ``y_4`` ...
+    of the full state) stay at round-off, 1e-18 of the symmetric ones, and the
+    twin's sums in another order round off differently there.
+    """
     want = np.asarray(want, dtype=np.float64)
     np.testing.assert_allclose(np.asarray(got, dtype=np.float64), want, rtol=3e-7,
                                atol=3e-7 * np.abs(want).max())  # fmt: skip
