@@ -42,7 +42,7 @@ class Args(ExperimentArgs):
     """Arguments of the adjoint-convergence study."""
 
     screen: int = arg(12, "evaluations of every start before the best continues")
-    evaluations: int = arg(600, "most evaluations of the continuing search per episode")
+    evaluations: int = arg(300, "most evaluations of the continuing search per episode")
     QUICK = {"screen": 3, "evaluations": 30}
 
 

@@ -200,7 +200,7 @@ def test_committed_histories_are_read_only_data() -> None:
     entries = json.loads(path.read_text())["entries"]
     names = {e["key"]["reference"] for e in entries}
     in_main_job = {n for n in registry.REFERENCES if registry.spec(n).in_default}
-    assert names == in_main_job == {"optimal", "mpc", "optimal-gradient"}
+    assert names == in_main_job == {"optimal", "mpc", "optimal-gradient", "optimal-adjoint"}
     for e in entries:
         assert decode(e["actions"], tuple(e["shape"])).shape == tuple(e["shape"])
 

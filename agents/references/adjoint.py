@@ -83,7 +83,7 @@ class AdjointSettings:
     """
 
     screen: int = 12
-    evaluations: int = 600
+    evaluations: int = 300
     window: int = 20
     rtol: float = 1e-5
     gtol: float = 1e-6
