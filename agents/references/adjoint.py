@@ -29,12 +29,11 @@ run keeps a journal beside the cache and resumes from it bit for bit.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +44,7 @@ from ..control.base import Controller
 from . import WARM_START_LAW
 from .base import Reference, _check_int, run_offline
 from .cache import ReferenceCache
-from .gradient import law_history
+from .gradient import OptimalGradient, law_history
 from .lockstep import Lockstep, load_journal, save_journal
 from .planning import Planner
 
@@ -162,8 +161,8 @@ def cached_history(
         truth.close()
 
 
-class OptimalAdjoint(Reference):
-    """``optimal-adjoint`` (module docstring).
+class OptimalAdjoint(OptimalGradient):
+    """``optimal-adjoint`` (module docstring): ``optimal-gradient``'s frame, another search.
 
     Parameters
     ----------
@@ -178,29 +177,20 @@ class OptimalAdjoint(Reference):
     """
 
     name = kind = "optimal-adjoint"
-    log: Callable[[str], None] | None = functools.partial(print, flush=True)
+    version = ADJOINT_VERSION
 
     def __init__(self, law: Controller, options: AdjointSettings, cache: ReferenceCache | None,
                  optimal: Reference | None = None, mpc: Reference | None = None,
                  gradient: Reference | None = None) -> None:  # fmt: skip
-        super().__init__(law, options, cache)
-        self.optimal, self.mpc, self.gradient = optimal, mpc, gradient
-        self.result: AdjointResult | None = None
+        super().__init__(law, options, cache, optimal, mpc)  # type: ignore[arg-type]
+        self.gradient = gradient
 
     def _start_refs(self) -> list[Reference]:
-        return [r for r in (self.optimal, self.mpc) if r is not None]
-
-    def cache_key(self, states: list[dict[str, Any]]) -> dict[str, Any]:
-        refs = [*self._start_refs(), *([self.gradient] if self.gradient is not None else [])]
-        starts = {r.name: r.describe() for r in refs}
-        options = {**asdict(self.options), "version": ADJOINT_VERSION, "starts": starts}
-        return ReferenceCache.key(
-            self.name, self.settings, options, self.law.describe(), self.venv, states
-        )
+        return [r for r in (self.optimal, self.mpc, self.gradient) if r is not None]
 
     def _starts(self, states: list[dict[str, Any]]) -> dict[str, np.ndarray]:
         given = {r.name: run_offline(r, states, self.venv, self.settings)
-                 for r in self._start_refs()}  # fmt: skip
+                 for r in (self.optimal, self.mpc) if r is not None}  # fmt: skip
         if self.gradient is not None:
             h = cached_history(self.gradient, states, self.venv, self.settings)
             if h is not None:
@@ -210,37 +200,15 @@ class OptimalAdjoint(Reference):
                          "one more random start instead")  # fmt: skip
         return given
 
-    def _act_live(self, states: list[dict[str, Any]], t: int) -> np.ndarray:
-        if t != 0:
-            raise RuntimeError("optimal-adjoint: the history is computed at the first step")
-        t0 = time.perf_counter()
-        given = self._starts(states)
-        key = self.cache_key(states)
-        journal = None if self.cache is None else journal_path(self.cache.path, key)
+    def _journal(self, key: dict[str, Any]) -> Path:
+        return journal_path(self.cache.path, key)  # type: ignore[union-attr]
+
+    def _search(self, states: list[dict[str, Any]], given: dict[str, np.ndarray],
+                journal: Path | None) -> AdjointResult:  # fmt: skip
         if self.log is not None and journal is not None:
             self.log(f"optimal-adjoint: {len(states)} episodes, journal {journal}")
-        self.result = optimise_adjoint(
-            states, self.venv, self.law, self.settings, self.options, given, self.log, journal
-        )
-        self.history = self.result.history
-        self.elapsed = time.perf_counter() - t0
-        if self.result.interrupted:
-            if self.log is not None:
-                self.log("optimal-adjoint: interrupted; using the best histories so far "
-                         f"(not cached; the next run resumes from {journal})")  # fmt: skip
-        elif self.cache is not None:
-            self.cache.put(key, self.history, self.result.cost)
-            if journal is not None:
-                journal.unlink(missing_ok=True)
-        return self.history[:, 0]
-
-    def describe(self) -> dict[str, Any]:
-        out = super().describe()
-        refs = [*self._start_refs(), *([self.gradient] if self.gradient is not None else [])]
-        out["warm_start"] = [self.law.name, *(r.name for r in refs)]
-        out["starts"] = {r.name: r.describe() for r in refs}
-        out.pop("mpc", None)
-        return out
+        return optimise_adjoint(states, self.venv, self.law, self.settings, self.options,
+                                given, self.log, journal)  # fmt: skip
 
 
 def journal_path(cache_file: Path, key: dict[str, Any]) -> Path:

@@ -170,30 +170,42 @@ class OptimalGradient(Reference):
     def _start_refs(self) -> list[Reference]:
         return [r for r in (self.optimal, self.mpc) if r is not None]
 
+    #: The search code's version in the cache key.
+    version = GRADIENT_VERSION
+
     def cache_key(self, states: list[dict[str, Any]]) -> dict[str, Any]:
         starts = {r.name: r.describe() for r in self._start_refs()}
-        options = {**asdict(self.options), "version": GRADIENT_VERSION, "starts": starts}
+        options = {**asdict(self.options), "version": self.version, "starts": starts}
         return ReferenceCache.key(
             self.name, self.settings, options, self.law.describe(), self.venv, states
         )
 
+    def _starts(self, states: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+        """The starting histories besides the law's (each through its reference's cache)."""
+        return {r.name: run_offline(r, states, self.venv, self.settings)
+                for r in self._start_refs()}  # fmt: skip
+
+    def _journal(self, key: dict[str, Any]) -> Path:
+        return journal_path(self.cache.path, key)  # type: ignore[union-attr]
+
+    def _search(self, states: list[dict[str, Any]], given: dict[str, np.ndarray],
+                journal: Path | None) -> Any:  # fmt: skip
+        return optimise_gradient(states, self.venv, self.law, self.settings, self.options,
+                                 given, self.log, journal)  # fmt: skip
+
     def _act_live(self, states: list[dict[str, Any]], t: int) -> np.ndarray:
         if t != 0:
-            raise RuntimeError("optimal-gradient: the history is computed at the first step")
+            raise RuntimeError(f"{self.name}: the history is computed at the first step")
         t0 = time.perf_counter()
-        given = {
-            r.name: run_offline(r, states, self.venv, self.settings) for r in self._start_refs()
-        }
+        given = self._starts(states)
         key = self.cache_key(states)
-        journal = None if self.cache is None else journal_path(self.cache.path, key)
-        self.result = optimise_gradient(
-            states, self.venv, self.law, self.settings, self.options, given, self.log, journal
-        )
+        journal = None if self.cache is None else self._journal(key)
+        self.result = self._search(states, given, journal)
         self.history = self.result.history
         self.elapsed = time.perf_counter() - t0
         if self.result.interrupted:
             if self.log is not None:
-                self.log("optimal-gradient: interrupted; using the best histories so far "
+                self.log(f"{self.name}: interrupted; using the best histories so far "
                          f"(not cached; the next run resumes from {journal})")  # fmt: skip
         elif self.cache is not None:
             self.cache.put(key, self.history, self.result.cost)
