@@ -386,19 +386,25 @@ def test_a_physics_change_retunes(tmp_path, monkeypatch) -> None:
 
 
 def test_committed_tuning_cache_matches_the_default_evaluation() -> None:
-    # A clean checkout must not spend minutes re-tuning: the committed cache holds
-    # the default evaluation of the current physics. Fails after a physics change
-    # until `python -m agents.evaluate --tuning-cache agents/evaluation/tuned_baselines.json` has
-    # rewritten it (without that option new entries go to the user's cache).
+    # A clean checkout must not spend minutes re-tuning: the committed cache holds the
+    # designs of the default evaluation (v0 damper, and v1 for the suite) and the oracle
+    # tuning on its own episodes that the references start from, for the current physics.
+    # Fails after a physics change until `python -m agents.evaluate --retune --tuning-cache
+    # agents/evaluation/tuned_baselines.json` (and --damper v1) has rewritten it (without
+    # that option new entries go to the user's cache).
+    from vivenv.envs.config import V1_KWARGS
+
     entries = json.loads(tuning.DEFAULT_CACHE.read_text())["entries"]
-    key = tuning.cache_key(EvalSettings())
-    entry = next((e for e in entries if e["key"] == key), None)
-    assert entry is not None, (
-        "agents/evaluation/tuned_baselines.json is stale: run python -m "
-        "agents.evaluate --tuning-cache "
-        "agents/evaluation/tuned_baselines.json"
-    )
-    assert set(tuning.TUNERS) <= set(entry["values"])
+    for settings in (tuning.design_settings(), tuning.design_settings(
+            EvalSettings(env_kwargs=dict(V1_KWARGS))), EvalSettings()):  # fmt: skip
+        key = tuning.cache_key(settings)
+        entry = next((e for e in entries if e["key"] == key), None)
+        assert entry is not None, (
+            "agents/evaluation/tuned_baselines.json is stale: run python -m "
+            "agents.evaluate --retune --tuning-cache "
+            "agents/evaluation/tuned_baselines.json"
+        )
+        assert set(tuning.TUNERS) <= set(entry["values"])
 
 
 def test_tuning_fills_in_only_missing_entries(monkeypatch) -> None:

@@ -310,8 +310,9 @@ def _git(*args: str) -> str:
 
 
 def test_evaluate_on_a_new_grid_leaves_the_checkout_clean(tmp_path) -> None:
-    # A grid no cache holds: the baselines are tuned (a few seconds at this size)
-    # and stored in the user's cache, never in agents/evaluation/tuned_baselines.json.
+    # A grid no cache holds: the laws keep their committed design, and --retune tunes
+    # the oracle on it (a few seconds at this size), stored in the user's cache, never
+    # in agents/evaluation/tuned_baselines.json.
     if shutil.which("git") is None or not (REPO / ".git").exists():
         pytest.skip("needs a git checkout")
     committed = tuning.DEFAULT_CACHE.read_bytes()
@@ -319,7 +320,7 @@ def test_evaluate_on_a_new_grid_leaves_the_checkout_clean(tmp_path) -> None:
     cache = tmp_path / "cache"
     argv = [sys.executable, "-m", "agents.evaluate", "-c", "none", "den-hartog", "--speeds",
             "0.85,1.15", "--episodes", "1", "--warmup", "1", "--n-steps", "24", "--skip", "8",
-            "--no-plot", "--out", str(tmp_path / "out")]  # fmt: skip
+            "--retune", "--no-plot", "--out", str(tmp_path / "out")]  # fmt: skip
     done = subprocess.run(argv, env=env_for_subprocess(cache), cwd=REPO, capture_output=True,
                           text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr

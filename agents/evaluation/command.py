@@ -34,9 +34,18 @@ or ``NAME=xFACTOR`` (repeatable) changes the plant, ``--noise STD`` (in
 units of the observation: ``eta_ref`` for ``eta``), ``--lag TAU``, ``--ramp
 LO:HI:DURATION`` (up and back down; the grid becomes ``LO``) and
 ``--turbulence I`` (``--turbulence-time T``) change the measurement, the
-actuator and the flow. Every controller keeps the constants it was tuned
-with on the nominal system; ``--retune`` adds the tuned baselines tuned on
-the evaluated condition itself, named ``NAME (oracle)``.
+actuator and the flow.
+
+Design once, evaluate anywhere (``agents.evaluation.tuning.design_settings``):
+every tuned law keeps the constants of its design set (the nominal grid, the
+design seeds 100000-100023, the default protocol, the nominal plant, the
+evaluated damper), whatever the speeds, seeds, protocol and condition
+evaluated; a scheduled law off its design grid interpolates its table and
+holds its ends, as deployed. The default evaluation scores seeds 0-23, which
+the design never saw. ``--retune`` adds the laws tuned on the evaluated
+episodes and condition themselves, an oracle, named ``NAME (oracle)``
+(``"oracle": true`` in ``results.json``). The references start from the law
+tuned on the evaluated episodes (nominal plant).
 ``--suite robustness`` runs the fixed conditions of ``agents.evaluation.suite``
 (``--quick``: a small version). ``--damper v1`` evaluates the semi-active
 laws on ``vivenv/BeamTMD-v1``'s damper (``c`` in [0.05, 18], log map; the
@@ -55,9 +64,10 @@ into one entry named after them (``ppo_BeamTMD-v0 (5 seeds)``).
 Every argument, the output folder, the tuning cache and each run directory
 (its model loaded and checked against the evaluation's environment) are
 checked before the evaluation starts; see ``agents.common.cli`` for the exit codes.
-The tuned baselines come from the committed ``agents/evaluation/tuned_baselines.json``
-or the user's cache (``agents.evaluation.tuning``); ``--tuning-cache`` names another
-file (e.g. under ``--out``).
+The designs come from the committed ``agents/evaluation/tuned_baselines.json``
+(the default evaluation's, v0 and v1 dampers: nothing is tuned) or the user's
+cache (``agents.evaluation.tuning``); ``--tuning-cache`` names another file
+(e.g. under ``--out``).
 """
 
 from __future__ import annotations
@@ -153,7 +163,8 @@ class EvaluateArgs:
     turbulence_time: float = 2.0
     """Correlation time of the turbulence (dimensionless time)."""
     retune: bool = False
-    """Also evaluate the tuned baselines tuned on the evaluated condition ("(oracle)")."""
+    """Also evaluate the tuned laws re-tuned on the evaluated episodes and condition
+    (an oracle: rows ``NAME (oracle)``)."""
     suite: str | None = None
     """Run a fixed suite of conditions (``robustness``) instead of one condition."""
     quick: bool = False
@@ -226,7 +237,8 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
     p.add_argument(
         "--retune",
         action="store_true",
-        help="also tune the baselines on the evaluated condition (oracle)",
+        help="also evaluate the laws re-tuned on the evaluated episodes and condition "
+        "(an oracle, rows NAME (oracle)); without it every law keeps its design",
     )
     p.add_argument("--suite", choices=SUITES, help="run a fixed suite of conditions")
     p.add_argument("--quick", action="store_true", help="with --suite: the small version")

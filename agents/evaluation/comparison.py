@@ -4,8 +4,8 @@
 controller table, or a run directory whose model is loaded and bound to the
 evaluation's environment); ``expand_controllers`` and ``group_runs`` expand
 globs and folders of run directories and pool the seeds of one
-configuration; ``run_all`` builds the laws with their tuned constants
-(``agents.evaluation.tuning``), rolls every controller out on the same
+configuration; ``run_all`` builds the laws with the constants of their design
+set (``agents.evaluation.tuning.design_settings``), rolls every controller out on the same
 episodes and returns the report (``agents.evaluation.report``). Used by the
 evaluate command and by the robustness suite.
 """
@@ -30,7 +30,7 @@ from .conditions import MR_PARAMS, Condition
 from .lineup import wanted
 from .report import control_class, summarise
 from .rollout import EvalSettings, rollout
-from .tuning import load_or_optimise, tuned_device
+from .tuning import design_settings, load_or_optimise, overlaps_design, tuned_device
 
 #: Semi-active dampers ``--damper`` selects: env kwargs of v0 and v1.
 DAMPERS = {"v0": {}, "v1": dict(V1_KWARGS)}
@@ -165,9 +165,15 @@ def run_all(
     (or weights) it has; the laws made for it run on it anyway.
 
     ``ready``: the output of ``load_controllers`` if the caller checked them already.
-    The tuned baselines are tuned on ``design`` (default: ``settings`` under the
-    nominal condition) or given as ``tuned``; ``retune`` adds them tuned on
-    ``settings`` itself, named ``NAME (oracle)``.
+    The tuned laws are designed on ``design`` (default: the design set of
+    ``settings``, ``agents.evaluation.tuning.design_settings``: whatever
+    ``settings`` evaluates, the same constants) or given as ``tuned``;
+    ``retune`` adds them tuned on ``settings`` itself, the evaluated episodes
+    and condition, named ``NAME (oracle)`` (``"oracle": true`` in their entry).
+    The references (true model and state) start from the warm-start law tuned
+    on the evaluated episodes under the nominal condition (``tuned_references``
+    in the report): they are oracles anyway, and their cached histories are
+    keyed on it.
     """
     from rich.progress import Progress
 
@@ -176,16 +182,27 @@ def run_all(
     table = [registry.spec(n) for n in wanted_names if registry.known(n)]
     needs = [s.name for s in table if s.needs_tuning and s.device == "viscous"]
     needs_mr = [s.name for s in table if s.needs_tuning and s.device == "mr"]
-    design = design if design is not None else replace(settings, condition=Condition())
+    design = design if design is not None else design_settings(settings)
+    laws = [n for n in needs if not registry.spec(n).reference]
+    if overlaps_design(settings) and (laws or needs_mr):
+        print(
+            f"warning: the evaluated seeds ({settings.seed}...) overlap the design's "
+            f"({design.seed}...): the tuned laws are scored on episodes they were designed on"
+        )
     if tuned is None:  # the viscous laws know no MR damper: their key is the published one's
-        tuned = load_or_optimise(replace(design, mr_params=None), cache=cache) if needs else {}
+        tuned = load_or_optimise(replace(design, mr_params=None), cache=cache) if laws else {}
         if needs_mr:  # the MR laws' constants: entries of their own (agents.evaluation.tuning)
             tuned = {**tuned, **load_or_optimise(design, cache=cache, device="mr")}
-    controllers = [ready[n] if ready[n] is not None else make_controller(n, tuned)
+    refs = [n for n in needs if registry.spec(n).reference]
+    # The references' warm start: the law tuned on the evaluated episodes (nominal plant).
+    ref_tuned = (load_or_optimise(replace(settings, condition=Condition(), mr_params=None),
+                                  cache=cache) if refs else {})  # fmt: skip
+    controllers = [ready[n] if ready[n] is not None
+                   else make_controller(n, ref_tuned if n in refs else tuned)
                    for n in wanted_names]  # fmt: skip
-    if retune and needs:
+    if retune and laws:
         oracle = load_or_optimise(settings, cache=cache)
-        for n in (n for n in needs if not registry.spec(n).reference):  # they know the plant
+        for n in laws:  # the references know the plant already
             c = make_controller(n, oracle)
             c.name = n + ORACLE
             controllers.append(c)
@@ -207,8 +224,15 @@ def run_all(
             results[c.name] = rollout(c, settings, lambda n: bar.advance(task, n))
             info[c.name] = c.describe()
     classes = {c.name: control_class(c) for c in controllers}
-    out = {"controllers": summarise(results, info, classes), "tuned": tuned}
-    if retune and needs:
+    out = {"controllers": summarise(results, info, classes), "design": design.to_dict(),
+           "tuned": tuned}  # fmt: skip
+    for name, entry in out["controllers"].items():
+        if name.endswith(ORACLE):  # tuned on the episodes it is scored on
+            entry["oracle"] = True
+    if refs:
+        warm = {registry.spec(n).tuned_name for n in refs}
+        out["tuned_references"] = {n: ref_tuned[n] for n in sorted(warm)}
+    if retune and laws:
         out["tuned_oracle"] = oracle
     return out
 

@@ -1,12 +1,15 @@
 """The robustness suite: a fixed set of evaluation conditions (``--suite robustness``;
 ``--suite model-form``: its wake-model conditions only, beside ``nominal``).
 
-Every controller is designed once, on the suite's nominal design (the
-default flow-speed grid 0.5-1.6, two episodes per speed, the default
-protocol, on the ``vivenv/BeamTMD-v1`` damper: ``c`` in [0.05, 18] on a log
-map, which covers the best constant damping at every speed of the suite),
-and evaluated unchanged under each condition of ``SUITE``. A trained policy
-runs on the environment it was trained on (its run's damping range).
+Every controller is designed once, on the design set of the suite's damper
+(``agents.evaluation.tuning.design_settings``: the default flow-speed grid
+0.5-1.6, two episodes per speed on the design seeds 100000-100023, the
+default protocol, on the ``vivenv/BeamTMD-v1`` damper: ``c`` in [0.05, 18]
+on a log map, which covers the best constant damping at every speed of the
+suite), and evaluated unchanged under each condition of ``SUITE``, on the
+scored episodes (seeds ``--seed`` + i, 0-23 by default: never the design's).
+A trained policy runs on the environment it was trained on (its run's
+damping range).
 ``docs/evaluation.md`` lists the conditions and their scales.
 
 Outputs (under ``--out``): ``results.json`` (``{"conditions": {NAME:
@@ -41,7 +44,7 @@ from .conditions import Condition
 from .lineup import default_controllers
 from .report import episode_scores, print_statistics, report_statistics
 from .rollout import EvalSettings, change_vs
-from .tuning import load_or_optimise, user_cache
+from .tuning import design_settings, load_or_optimise, user_cache
 
 SUITES = ("robustness", "model-form")
 #: Held-out flow speeds: between and beyond the design grid's (0.5, 0.6, ..., 1.6).
@@ -61,8 +64,9 @@ class SuiteEntry:
     condition: Condition = Condition()
     overrides: dict[str, Any] = field(default_factory=dict)
 
-    def settings(self, design: EvalSettings) -> EvalSettings:
-        return replace(design, condition=self.condition, **self.overrides)
+    def settings(self, nominal: EvalSettings) -> EvalSettings:
+        """The suite's nominal evaluation under this condition."""
+        return replace(nominal, condition=self.condition, **self.overrides)
 
     def describe(self) -> str:
         """The condition and the protocol changes, e.g. ``n_steps=4000``."""
@@ -130,7 +134,7 @@ def model_form_suite() -> list[SuiteEntry]:
 
 
 def quick_suite() -> list[SuiteEntry]:
-    """A small version for tests (seconds): a few conditions on ``QUICK_DESIGN``."""
+    """A small version for tests (seconds): a few conditions on ``QUICK_NOMINAL``."""
     return [
         SuiteEntry("nominal"),
         SuiteEntry("held-out speeds", overrides={"speeds": (1.8,)}),
@@ -158,10 +162,12 @@ def quick_model_form_suite() -> list[SuiteEntry]:
     ]
 
 
-#: The designs the suite's controllers are tuned on.
-DESIGN = EvalSettings(env_kwargs=dict(V1_KWARGS))
-QUICK_DESIGN = EvalSettings(speeds=(0.8, 1.3), episodes=1, warmup=2.0, n_steps=40, skip=20,
-                            env_kwargs=dict(V1_KWARGS))  # fmt: skip
+#: The suite's nominal evaluation (every condition changes it) and its small version.
+NOMINAL = EvalSettings(env_kwargs=dict(V1_KWARGS))
+QUICK_NOMINAL = EvalSettings(speeds=(0.8, 1.3), episodes=1, warmup=2.0, n_steps=40, skip=20,
+                             env_kwargs=dict(V1_KWARGS))  # fmt: skip
+#: The design set the suite's controllers are tuned on (the quick suite's too).
+DESIGN = design_settings(NOMINAL)
 
 
 def entries(quick: bool = False, suite: str = "robustness") -> list[SuiteEntry]:
@@ -217,15 +223,17 @@ def print_suite(report: dict[str, Any]) -> None:
 
 
 def run_suite(args: Any) -> dict[str, Any]:
-    """``agents.evaluate --suite``: every condition, the controllers designed once (``DESIGN``)."""
+    """``agents.evaluate --suite``: every condition, the controllers designed once, on the
+    design set of the damper (``DESIGN`` for v1)."""
     import time
 
-    base = QUICK_DESIGN if args.quick else DESIGN
+    base = QUICK_NOMINAL if args.quick else NOMINAL
     damper = DAMPERS[args.damper or "v1"]
-    design = replace(base, seed=args.seed, env_kwargs=dict(damper))
-    if not args.quick:  # the protocol options apply to the full suite's design
-        design = settings_of(args)
-        design = replace(design, env_kwargs=dict(damper), condition=Condition())
+    nominal = replace(base, seed=args.seed, env_kwargs=dict(damper))
+    if not args.quick:  # the protocol options apply to the full suite's evaluation
+        nominal = settings_of(args)
+        nominal = replace(nominal, env_kwargs=dict(damper), condition=Condition())
+    design = design_settings(nominal)
     suite = entries(args.quick, args.suite)
     # The references need the true plant; the suite's conditions are mostly not plants.
     names = expand_controllers(args.controllers) or default_controllers(references=False)
@@ -234,7 +242,7 @@ def run_suite(args: Any) -> dict[str, Any]:
     wanted = lineup.wanted(names)
     ready = {}
     for entry in suite:  # every condition's env must accept every controller: check first
-        ready = load_controllers(wanted, entry.settings(design))
+        ready = load_controllers(wanted, entry.settings(nominal))
     try:
         args.out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -248,12 +256,13 @@ def run_suite(args: Any) -> dict[str, Any]:
     report: dict[str, Any] = {
         "suite": args.suite + (" (quick)" if args.quick else ""),
         "design": design.to_dict(),
+        "nominal": nominal.to_dict(),
         "tuned": tuned,
         "conditions": {},
     }
     n_res = 200 if args.quick else 1000
     for entry in suite:
-        s = entry.settings(design)
+        s = entry.settings(nominal)
         print(f"condition {entry.name}: {entry.describe()}")
         part = run_all(names, s, cache, ready, design=design, tuned=tuned)
         report["conditions"][entry.name] = {

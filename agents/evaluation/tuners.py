@@ -2,7 +2,9 @@
 
 A tuner is ``tuner(device, settings, done) -> constants``: it searches on the
 design device (``vivenv.physics.tmd.tuned_device``) under ``settings`` (the
-evaluation's grid and seeds, common random numbers across candidates), may
+design set, ``agents.evaluation.tuning.design_settings``; the evaluated
+episodes only for an oracle, ``agents.evaluate --retune``; common random
+numbers across candidates), may
 start from the constants already tuned (``done``, in table order), and
 returns the constants ``make_controller`` builds the law with, plus the
 score it reached (``mean_rms``). The controller table names each law's
@@ -120,7 +122,7 @@ def _per_speed(
 
     ``make(values)`` is a controller using ``values[j]`` at speed ``s.grid[j]``.
     Every candidate table is one batched rollout over the whole grid, on the
-    evaluation's own seeds, so the speeds are scored on common random numbers.
+    seeds of ``s`` (the design set's), so the speeds are scored on common random numbers.
     Returns the best value and its RMS per speed.
     """
 
@@ -190,7 +192,7 @@ def scheduled_kc(dev: SystemParams, s: Any, done: dict[str, Any]) -> dict[str, A
     """Per design speed the best constant (k, c): a shared log grid, then local refinement.
 
     Every candidate table is one batched rollout over the grid on the
-    evaluation's seeds (common random numbers across candidates).
+    seeds of ``s`` (common random numbers across candidates).
     """
     speeds = list(s.grid)
     n = len(speeds)

@@ -1,15 +1,34 @@
 """Absorber designs: Den Hartog's closed forms and numerically tuned baselines.
 
-The numerical optimum depends on the evaluation (grid, episodes, warm-up,
-environment defaults, model parameters) and on the physics code, so it is
-cached in a small JSON together with everything it was computed for,
-including a fingerprint of what the physics does (``physics_fingerprint``:
-a hash of short fixed trajectories of the environment step), and recomputed
-when any of that differs. A refactor that keeps every bit keeps the cache;
-any change of the dynamics, the integrator or the step invalidates it.
+Design once, evaluate anywhere. Every tuned law is designed on a fixed
+*design set* (``design_settings``): the nominal grid (``DEFAULT_SPEEDS``),
+two episodes per speed seeded ``DESIGN_SEED + i`` (100000-100023, disjoint
+from the seeds any evaluation of this project scores: the default 0-23, the
+held-out selection episodes from 1000, the training evaluation's from 10000),
+the default protocol and the nominal plant, on the evaluated damper (its
+range and map, or the MR damper's parameters: the device, not a condition).
+An evaluation under any speeds, seeds, protocol or condition uses those
+constants unchanged: a scheduled law off its design grid interpolates its
+table and holds its ends (``numpy.interp``), exactly as deployed. Tuning on
+the evaluated episodes themselves is an oracle, only on request
+(``agents.evaluate --retune``: rows ``NAME (oracle)``); the references warm
+start from that oracle tuning of the nominal condition (they optimise each
+scored episode on the true state anyway; their committed histories are keyed
+on it).
 
-Cache files. The committed ``agents/evaluation/tuned_baselines.json`` (``DEFAULT_CACHE``,
-the default evaluation) is read-only data, looked up first; new entries go
+The numerical optimum depends on the settings it is tuned on (grid, episodes,
+seeds, warm-up, environment defaults, model parameters) and on the physics
+code, so it is cached in a small JSON together with everything it was
+computed for, including a fingerprint of what the physics does
+(``physics_fingerprint``: a hash of short fixed trajectories of the
+environment step), and recomputed when any of that differs. A refactor that
+keeps every bit keeps the cache; any change of the dynamics, the integrator
+or the step invalidates it.
+
+Cache files. The committed ``agents/evaluation/tuned_baselines.json`` (``DEFAULT_CACHE``:
+the design of the default evaluation on the v0 and v1 dampers, and the oracle
+tuning on the default evaluation's own episodes that the references start
+from) is read-only data, looked up first; new entries go
 to the user's cache, ``$VIVENV_CACHE_DIR/tuned_baselines.json`` if that
 variable is set, else ``platformdirs.user_cache_dir("vivenv")`` (``user_cache``),
 or to a file the caller names (``agents.evaluate --tuning-cache``). Nothing
@@ -46,11 +65,12 @@ from .. import registry
 from ..common.cache import CACHE_ENV_VAR, CACHE_FILE, read_entries, user_cache
 from ..common.files import atomic_write_text
 from ..common.fingerprint import mr_fingerprint, physics_fingerprint
-from .rollout import EvalSettings
+from .rollout import DEFAULT_SPEEDS, EvalSettings
 
 #: Re-exported from ``agents.common``: the cache folder and the physics fingerprints.
-__all__ = ["CACHE_ENV_VAR", "CACHE_FILE", "DEFAULT_CACHE", "MR_TUNERS", "TUNERS", "cache_key",
-           "load_or_optimise", "lookup", "mr_fingerprint", "optimise_baselines",
+__all__ = ["CACHE_ENV_VAR", "CACHE_FILE", "DEFAULT_CACHE", "DESIGN_SEED", "MR_TUNERS", "TUNERS",
+           "cache_key", "design_settings", "load_design", "load_or_optimise", "lookup",
+           "overlaps_design", "mr_fingerprint", "optimise_baselines",
            "physics_fingerprint", "read_entries", "tuned_device", "tuners",
            "user_cache"]  # fmt: skip
 
@@ -62,6 +82,9 @@ MAX_CACHE_ENTRIES = 8
 #: invalidate cached results. 2: failed episodes score inf. 3: the damping search
 #: ends at 18 (the step limit), the scheduled laws.
 TUNING_VERSION = 3
+#: Base seed of the design episodes (``design_settings``): copy ``i`` of the design set is
+#: seeded ``DESIGN_SEED + i``, 100000-100023 on the nominal grid.
+DESIGN_SEED = 100_000
 
 
 class TableTuners(Mapping):
@@ -124,6 +147,49 @@ def optimise_baselines(
             out[name] = tuner(dev, settings, out)
             log(f"{name}: {out[name]}")
     return out
+
+
+# -------------------------------------------------------------------- design
+def design_settings(settings: EvalSettings | None = None) -> EvalSettings:
+    """The design set of the tuned laws an evaluation under ``settings`` uses.
+
+    The nominal grid, two episodes per speed on the design seeds (``DESIGN_SEED``),
+    the default protocol, the nominal condition; from ``settings`` only the
+    device: its damper (``env_kwargs``) and MR damper (``mr_params``). Whatever
+    speeds, seeds, protocol or condition ``settings`` evaluates, the design is the same.
+    """
+    s = settings if settings is not None else EvalSettings()
+    return EvalSettings(seed=DESIGN_SEED, env_kwargs=dict(s.env_kwargs), mr_params=s.mr_params)
+
+
+def _seeds(settings: EvalSettings) -> range:
+    return range(settings.seed, settings.seed + len(settings.grid) * settings.episodes)
+
+
+def overlaps_design(settings: EvalSettings) -> bool:
+    """Whether ``settings`` scores an episode seed of its design set (then the tuned laws
+    are scored on episodes they were designed on)."""
+    a, b = _seeds(settings), _seeds(design_settings(settings))
+    return a.start < b.stop and b.start < a.stop
+
+
+def load_design(
+    settings: EvalSettings | None = None,
+    cache: Path | str | None = None,
+    log: Callable[[str], None] = print,
+    device: str = "viscous",
+) -> dict[str, Any]:
+    """The tuned constants of the design set of ``settings`` (``design_settings``):
+    committed, cached, or tuned now (minutes) and cached (``load_or_optimise``)."""
+    return load_or_optimise(design_settings(settings), cache=cache, log=log, device=device)
+
+
+def _kept(key: dict[str, Any], base: SystemParams | None, device: str) -> bool:
+    """Entries never dropped from the user's cache: the default evaluation's and designs."""
+    settings = key.get("settings") or {}
+    design = (settings.get("seed") == DESIGN_SEED
+              and settings.get("speeds") == list(DEFAULT_SPEEDS))  # fmt: skip
+    return design or key == cache_key(EvalSettings(), base, device)
 
 
 # --------------------------------------------------------------------- cache
@@ -214,13 +280,12 @@ def load_or_optimise(
     extra = {} if device == "viscous" else {"device": device}
     values = optimise_baselines(settings, base, log=log, done=done, **extra)
     # Forget entries of other code (they cannot be hit again) and the oldest other
-    # settings, but never the default evaluation's.
+    # settings, but never the default evaluation's nor a design set's.
     code = ("version", "physics_fingerprint")
     others = [e for e in entries if e.get("key") != key
               and all((e.get("key") or {}).get(c) == key[c] for c in code)]  # fmt: skip
-    default = cache_key(EvalSettings(), base, device)
-    keep = [e for e in others if e.get("key") == default]
-    rest = [e for e in others if e.get("key") != default]
+    keep = [e for e in others if _kept(e.get("key") or {}, base, device)]
+    rest = [e for e in others if not _kept(e.get("key") or {}, base, device)]
     room = max(MAX_CACHE_ENTRIES - 1 - len(keep), 0)
     entries = keep + rest[max(len(rest) - room, 0) :]
     entries.append({"key": key, "values": values})
