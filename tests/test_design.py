@@ -99,11 +99,15 @@ def test_a_law_off_its_design_grid_plays_its_nominal_table(no_tuning) -> None:
         one = EvalSettings(speeds=(u,), seed=s.seed + j, **TINY)  # the same episode
         angle = float(np.interp(u, gh["speeds"], gh["angle"]))
         c = float(np.exp(np.interp(u, pc["speeds"], np.log(pc["c"]))))
-        for name, law in (("groundhook-hybrid-scheduled", ScheduledGroundhook(dev, [u], [angle])),
-                          ("passive-scheduled", ScheduledDamping(dev, [u], [c]))):  # fmt: skip
+        # (c goes through log and exp once more in the one-value law: a last-bit change
+        # of the float32 action moves the RMS by ~1e-8; a neighbouring entry by far more)
+        for name, law, rel in (
+            ("groundhook-hybrid-scheduled", ScheduledGroundhook(dev, [u], [angle]), 1e-12),
+            ("passive-scheduled", ScheduledDamping(dev, [u], [c]), 1e-6),
+        ):
             row = report["controllers"][name]["rows"][j]
             assert row["u"] == u
-            assert row["rms"] == pytest.approx(rollout(law, one)[0]["rms"], rel=1e-12)
+            assert row["rms"] == pytest.approx(rollout(law, one)[0]["rms"], rel=rel)
     assert angle == gh["angle"][-1] and c == pytest.approx(pc["c"][-1])  # u = 2.0: held
     assert report["controllers"]["passive-scheduled"]["controller"]["speeds"] == list(
         DEFAULT_SPEEDS

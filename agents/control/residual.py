@@ -90,7 +90,14 @@ def check_entry(entry: Any) -> dict[str, Any]:
 
 
 def tuned_constants(law: str) -> dict[str, Any]:
-    """The law's constants in the committed tuning of the default evaluation ({} if none)."""
+    """The law's constants in the committed tuning of the default evaluation ({} if none).
+
+    That entry is tuned on the default evaluation's own episodes (the references' warm
+    start, ``agents.evaluation.tuning``), not the design set: the committed residual
+    policies were trained around it, and their ``command.txt`` must keep resolving to
+    their ``config.yaml``. A residual run meant for the design-once comparison names
+    its law's ``constants`` (e.g. ``tuning.load_design()``'s) in its config.
+    """
     if not registry.spec(law).needs_tuning:
         return {}
     lookup = registry.resolve(TUNED_LOOKUP)
