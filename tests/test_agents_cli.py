@@ -250,7 +250,9 @@ def test_main_returns_0_and_run_returns_the_report(tmp_path, monkeypatch, capsys
     first = (tmp_path / "o" / "results.json").read_bytes()
     report = evaluate.run(argv)
     assert set(report["controllers"]) == {"none", "best-passive", "den-hartog"}
-    assert report["tuned"] == FAKE_TUNED  # from the seeded user cache
+    # the committed design, not the seeded entry of the evaluated (tiny) settings
+    design = tuning.lookup(tuning.design_settings(), files=(tuning.DEFAULT_CACHE,))
+    assert design and report["tuned"] == design
     # Seeded and without a run time: the same evaluation writes the same bytes.
     assert (tmp_path / "o" / "results.json").read_bytes() == first
 
