@@ -167,3 +167,25 @@ def test_a_bad_option_exits_2_with_one_line(argv, match, tmp_path, capsys) -> No
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and match in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_the_references_start_from_the_law_tuned_on_the_scored_episodes(no_tuning, monkeypatch):
+    # Their committed histories are keyed on that warm start (an oracle may know the
+    # episodes); the deployable law itself plays its design.
+    seen = {}
+
+    def fake_rollout(controller, settings, progress=None):
+        law = getattr(controller, "law", controller)
+        seen[controller.name] = list(getattr(law, "angles", []))
+        return [{"u": u, "rms": 1.0, "rms_std": 0.0, "peak": 1.0, "stroke": 0.0, "energy": 0.0,
+                 "power": 0.0, "force_rms": 0.0, "supplied_energy": 0.0, "failed": 0,
+                 "rms_episodes": [1.0]} for u in settings.grid]  # fmt: skip
+
+    monkeypatch.setattr(comparison, "rollout", fake_rollout)
+    s = EvalSettings(speeds=DEFAULT_SPEEDS, episodes=2, seed=0)  # the default evaluation
+    report = comparison.run_all(["none", "groundhook-hybrid-scheduled", "optimal"], s)
+    oracle = tuning.lookup(EvalSettings(), files=(tuning.DEFAULT_CACHE,), log=lambda _: None)
+    law = "groundhook-hybrid-scheduled"
+    assert seen["optimal"] == oracle[law]["angle"] != committed_design()[law]["angle"]
+    assert seen[law] == committed_design()[law]["angle"]
+    assert report["tuned_references"] == {law: oracle[law]}
