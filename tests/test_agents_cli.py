@@ -250,7 +250,9 @@ def test_main_returns_0_and_run_returns_the_report(tmp_path, monkeypatch, capsys
     first = (tmp_path / "o" / "results.json").read_bytes()
     report = evaluate.run(argv)
     assert set(report["controllers"]) == {"none", "best-passive", "den-hartog"}
-    assert report["tuned"] == FAKE_TUNED  # from the seeded user cache
+    # the committed design, not the seeded entry of the evaluated (tiny) settings
+    design = tuning.lookup(tuning.design_settings(), files=(tuning.DEFAULT_CACHE,))
+    assert design and report["tuned"] == design
     # Seeded and without a run time: the same evaluation writes the same bytes.
     assert (tmp_path / "o" / "results.json").read_bytes() == first
 
@@ -310,8 +312,9 @@ def _git(*args: str) -> str:
 
 
 def test_evaluate_on_a_new_grid_leaves_the_checkout_clean(tmp_path) -> None:
-    # A grid no cache holds: the baselines are tuned (a few seconds at this size)
-    # and stored in the user's cache, never in agents/evaluation/tuned_baselines.json.
+    # A grid no cache holds: the laws keep their committed design, and --retune tunes
+    # the oracle on it (a few seconds at this size), stored in the user's cache, never
+    # in agents/evaluation/tuned_baselines.json.
     if shutil.which("git") is None or not (REPO / ".git").exists():
         pytest.skip("needs a git checkout")
     committed = tuning.DEFAULT_CACHE.read_bytes()
@@ -319,7 +322,7 @@ def test_evaluate_on_a_new_grid_leaves_the_checkout_clean(tmp_path) -> None:
     cache = tmp_path / "cache"
     argv = [sys.executable, "-m", "agents.evaluate", "-c", "none", "den-hartog", "--speeds",
             "0.85,1.15", "--episodes", "1", "--warmup", "1", "--n-steps", "24", "--skip", "8",
-            "--no-plot", "--out", str(tmp_path / "out")]  # fmt: skip
+            "--retune", "--no-plot", "--out", str(tmp_path / "out")]  # fmt: skip
     done = subprocess.run(argv, env=env_for_subprocess(cache), cwd=REPO, capture_output=True,
                           text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr
