@@ -112,9 +112,11 @@ def test_python_examples_run_as_written(page: str, tmp_path) -> None:
     script = "\n\n".join(blocks) + f"\n\nassert {EXAMPLES[page]}, {page!r}\n"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p)}  # fmt: skip
-    done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env,
+    # -W error: an example that warns (Gymnasium's "out of date" on a make) fails.
+    done = subprocess.run([sys.executable, "-W", "error", "-c", script], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=600)  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stderr == ""  # nothing printed beside the results either
     assert list(tmp_path.iterdir()) == []  # the examples write nothing
 
 

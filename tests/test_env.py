@@ -23,8 +23,6 @@ from vivenv.physics.model import M_PHI_MID, midspan_displacement, stroke  # noqa
 ENV_ID = "vivenv/BeamTMD-v0"
 CONTROLS = ("semi-active", "active")
 ABSORBERS = ("tmd", "none")
-# check_env's only complaint: the documented unbounded physical channels.
-INFINITE_BOUND = "A Box observation space m"
 from _envtools import rollout  # noqa: E402
 
 
@@ -73,21 +71,21 @@ def test_docstring_examples_run():
 def test_gymnasium_and_sb3_checkers(control, absorber):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = gym.make(ENV_ID, control=control, absorber=absorber, include_flow_speed=True)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
+        env = gym.make(ENV_ID, control=control, absorber=absorber, include_flow_speed=True)
         gym_check_env(env.unwrapped)
         sb3_check_env(env.unwrapped)
-    unexpected = [str(w.message) for w in caught if INFINITE_BOUND not in str(w.message)]
-    assert unexpected == []
+    assert [str(w.message) for w in caught] == []
     env.close()
 
 
 def test_full_observation_passes_checker():
     env = gym.make(ENV_ID, observation="full", control="active")
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=f".*{INFINITE_BOUND}")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         gym_check_env(env.unwrapped)
+    assert [str(w.message) for w in caught] == []
 
 
 # ---------------------------------------------------------------- semantics

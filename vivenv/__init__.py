@@ -2,7 +2,8 @@
 
 The physics layer's public names (``SystemParams``, ``Simulator``,
 ``linear_stability`` ...) are importable from here; the environment is
-registered as ``vivenv/BeamTMD-v0``; wrappers and the batched SB3 env live
+registered as ``vivenv/BeamTMD-v0`` and the wide damper as
+``vivenv/BeamTMDWide-v0`` (alias ``vivenv/BeamTMD-v1``); wrappers and the batched SB3 env live
 in ``vivenv.wrappers`` and ``vivenv.vector`` (see ``docs/design.md``).
 """
 
@@ -15,18 +16,18 @@ __version__ = "0.1.0"
 # Registered on import (gymnasium only; the env module itself loads on gym.make).
 import gymnasium as _gym  # noqa: E402
 
-if "vivenv/BeamTMD-v0" not in _gym.registry:
-    _gym.register(
-        "vivenv/BeamTMD-v0",
-        entry_point="vivenv.envs.beam_tmd:BeamTMDEnv",
-        max_episode_steps=1000,
-    )
-if "vivenv/BeamTMD-v1" not in _gym.registry:
+from .envs.config import ENV_IDS as _IDS  # noqa: E402
+
+if _IDS.default not in _gym.registry:
+    _gym.register(_IDS.default, entry_point="vivenv.envs.beam_tmd:BeamTMDEnv",
+                  max_episode_steps=1000)  # fmt: skip
+if _IDS.wide not in _gym.registry:
     from .envs.config import V1_KWARGS as _V1
 
-    _gym.register(
-        "vivenv/BeamTMD-v1",
-        entry_point="vivenv.envs.beam_tmd:BeamTMDEnv",
-        max_episode_steps=1000,
-        kwargs=dict(_V1),
-    )
+    _gym.register(_IDS.wide, entry_point="vivenv.envs.beam_tmd:BeamTMDEnv",
+                  max_episode_steps=1000, kwargs=dict(_V1))  # fmt: skip
+# The wide damper's former id, kept working as an alias of the same spec. Not
+# registered as its own spec: Gymnasium reads "-v0" and "-v1" of one name as
+# versions and warns "out of date" on every make of v0 (registration.py,
+# find_highest_version looks at the specs' own ids, not at the registry's keys).
+_gym.registry.setdefault(_IDS.wide_alias, _gym.registry[_IDS.wide])

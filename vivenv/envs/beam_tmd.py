@@ -127,9 +127,10 @@ class BeamTMDEnv(ActionMaps, gym.Env):
 
     ``Box(float32)``; each entry is a physical quantity divided by a fixed
     scale (``obs * env.obs_scale`` gives it back; names in ``env.obs_names``;
-    ``omega_1 = params.omega_1``). The physical channels are unbounded
-    (``+-inf``: no amplitude bound can be guaranteed, e.g. under active
-    forcing); ``action`` lies in [-1, 1] and ``u`` in [0, inf).
+    ``omega_1 = params.omega_1``). The physical channels are bounded only by
+    float32's range (``+-3.4e38``, ``observation.UNBOUNDED``: no amplitude
+    bound can be guaranteed, e.g. under active forcing); ``action`` lies in
+    [-1, 1] and ``u`` in [0, 3.4e38].
 
     | Num  | Name        | Quantity                              | Scale                  |
     |------|-------------|---------------------------------------|------------------------|

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -61,7 +61,22 @@ DEVICES = ("viscous", "mr")
 #: kept below the RK4 limit of a dashpot this many times ``c1``
 #: (``absorber_step_limit``; 0.00625 by default, four steps per interval).
 MR_COUPLING_FACTOR = 2.0
-#: What ``vivenv/BeamTMD-v1`` changes against v0: a semi-active range that
+
+
+class EnvIds(NamedTuple):
+    """The registered environment ids (``import vivenv`` registers them)."""
+
+    #: the semi-active damper ``c`` in [0.05, 5], linear in the action (results/main)
+    default: str = "vivenv/BeamTMD-v0"
+    #: the wide damper of ``V1_KWARGS``: ``c`` in [0.05, 18] on a log map
+    wide: str = "vivenv/BeamTMDWide-v0"
+    #: the wide damper's former id, an alias of the same spec (committed runs name it)
+    wide_alias: str = "vivenv/BeamTMD-v1"
+
+
+ENV_IDS = EnvIds()
+#: What ``vivenv/BeamTMDWide-v0`` (alias ``vivenv/BeamTMD-v1``) changes against
+#: ``vivenv/BeamTMD-v0``: a semi-active range that
 #: covers the best constant damping at every flow speed of the robustness
 #: suite on the Den Hartog spring (u = 0.35-2.2: from c ~ 0.03 at u = 0.8 to
 #: the top of the range at u >= 1.4, where a stiffer damper keeps gaining),

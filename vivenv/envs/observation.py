@@ -60,10 +60,17 @@ def observation_layout(cfg, asm: Assembled) -> tuple[tuple[str, ...], np.ndarray
     return tuple(names), np.array(scale, dtype=np.float64)
 
 
+#: The bound of an unbounded (physical) channel: the largest finite float32,
+#: so every finite observation lies in the Box (no amplitude bound can be
+#: guaranteed, e.g. under active forcing), and Gymnasium's checker, which
+#: warns on an infinite bound, has none to warn about.
+UNBOUNDED = float(np.finfo(np.float32).max)
+
+
 def observation_bounds(names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Box bounds: ``action``, ``k_action`` in [-1, 1], ``u`` in [0, inf), the rest unbounded."""
-    low = np.full(len(names), -np.inf, dtype=np.float32)
-    high = np.full(len(names), np.inf, dtype=np.float32)
+    """Box bounds: ``action``, ``k_action`` in [-1, 1], ``u`` >= 0, the rest +-``UNBOUNDED``."""
+    low = np.full(len(names), -UNBOUNDED, dtype=np.float32)
+    high = np.full(len(names), UNBOUNDED, dtype=np.float32)
     i = names.index("action")
     low[i], high[i] = -1.0, 1.0
     if "k_action" in names:

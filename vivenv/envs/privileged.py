@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from .observation import state_names
+from .observation import UNBOUNDED, state_names
 
 OBS_KEY = "obs"
 PRIVILEGED_KEY = "privileged"
@@ -52,9 +52,9 @@ def names(batch: Any) -> tuple[str, ...]:
 
 def space(obs_space: spaces.Box, entry_names: tuple[str, ...]) -> spaces.Dict:
     """The ``Dict`` observation space: the default ``obs_space`` and the privileged Box."""
-    low = np.full(len(entry_names), -np.inf, dtype=np.float32)
+    low = np.full(len(entry_names), -UNBOUNDED, dtype=np.float32)
     low[entry_names.index("u")] = 0.0
-    high = np.full(len(entry_names), np.inf, dtype=np.float32)
+    high = np.full(len(entry_names), UNBOUNDED, dtype=np.float32)
     box = spaces.Box(low, high, dtype=np.float32)
     return spaces.Dict({OBS_KEY: obs_space, PRIVILEGED_KEY: box})
 
