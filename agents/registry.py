@@ -12,8 +12,8 @@ This module is the bottom floor of the agents wing: it imports nothing
 from ``agents``. A builder is ``build(b: Build, **spec.kwargs) ->
 Controller``; ``make_controller`` checks the tuned constants, resolves the
 entry point, builds and names the controller. A name that is not in the
-table but a folder is a run directory (a trained policy, loaded by
-``POLICY_LOADER``).
+table is a committed policy (a folder of ``POLICY_DIR``, ``policy_names()``)
+or a path to a run directory (a trained policy, loaded by ``POLICY_LOADER``).
 
 Derived views, computed from the table when read: ``CLASSICAL`` (the viscous
 names: laws and references, table order), ``NEEDS_TUNING``, ``REFERENCES``,
@@ -38,6 +38,12 @@ CONTROL_CLASSES = ("passive", "semi-active", "semi-active-kc", "active")
 DEVICES = ("viscous", "mr")
 #: Builds the trained policy of a run directory (``config.yaml`` and ``model.zip``).
 POLICY_LOADER = "agents.control.policy:PolicyController.load"
+#: The committed trained policies: run directories named by their folder
+#: (``best-semi-active``...), shipped as package data, so a name finds its
+#: policy from any working directory and from an installed wheel.
+POLICY_DIR = Path(__file__).resolve().with_name("policies")
+#: What makes a folder of ``POLICY_DIR`` a policy (``agents.control.policy.MODEL_FILE``).
+_POLICY_MODEL = "model.zip"
 
 
 @dataclass(frozen=True)
@@ -176,9 +182,25 @@ def spec(name: str) -> ControllerSpec:
         raise ValueError(unknown_message(name)) from None
 
 
+def policy_names() -> tuple[str, ...]:
+    """The committed policies' names: the folders of ``POLICY_DIR`` that hold a model."""
+    if not POLICY_DIR.is_dir():
+        return ()
+    return tuple(sorted(p.name for p in POLICY_DIR.iterdir() if (p / _POLICY_MODEL).is_file()))
+
+
+def committed_policy(name: str) -> Path | None:
+    """The run directory of committed policy ``name`` (not a table name), or None."""
+    if name in _TABLE or name not in policy_names():
+        return None
+    return POLICY_DIR / name
+
+
 def unknown_message(name: str) -> str:
-    """The one-line error of an unknown controller name: what the table holds."""
-    return f"unknown controller {name!r}: not one of {', '.join(_TABLE)} nor a run directory"
+    """The one-line error of an unknown controller name: the table and the committed policies."""
+    policies = ", ".join(policy_names())
+    return (f"unknown controller {name!r}: not one of {', '.join(_TABLE)}, "
+            f"nor a committed policy ({policies}), nor a run directory")  # fmt: skip
 
 
 def resolve(entry_point: str) -> Any:
@@ -198,8 +220,9 @@ def make_controller(
     Parameters
     ----------
     name : str
-        A name of the table (``names()``) or a path to a run directory
-        (``config.yaml`` and ``model.zip`` inside).
+        A name of the table (``names()``), of a committed policy
+        (``policy_names()``) or a path to a run directory (``config.yaml`` and
+        ``model.zip`` inside).
     tuned : mapping, optional
         Output of ``agents.evaluation.tuning.load_or_optimise``; required for
         the specs with ``needs_tuning``.
@@ -207,6 +230,9 @@ def make_controller(
         The beam and flow (default ``SystemParams()``, the seed's absorber).
     """
     if name not in _TABLE:
+        committed = committed_policy(name)
+        if committed is not None:
+            return resolve(POLICY_LOADER)(str(committed))
         if Path(name).is_dir():
             return resolve(POLICY_LOADER)(name)
         raise ValueError(unknown_message(name))

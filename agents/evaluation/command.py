@@ -9,6 +9,13 @@ untracked ``runs/evaluate/main/``, named on the last line printed;
     python -m agents.evaluate --out results/main
     python -m agents.evaluate --controllers none best-passive runs/ppo_BeamTMD-v0_s0 \\
         --speeds 0.5:1.6:12 --episodes 2 --out runs/mine
+    python -m agents.evaluate -c groundhook-hybrid-scheduled best-semi-active
+
+A controller is a name of the table (``agents.registry``), the name of a
+committed policy (a folder of ``agents/policies/``: ``best-semi-active``,
+``ppo-kc``...; found from any working directory, and in an installed wheel)
+or a path to a run directory; a bare name is the table's or the committed
+policy's before it is a folder of the working directory (``./NAME`` for that).
 
 Per controller and speed: peak and RMS midspan amplitude over the steady
 part, maximum absorber stroke, damper energy, and the amplitude reduction
@@ -180,7 +187,8 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
         "-c",
         nargs="+",
         default=[],
-        help=f"names ({', '.join(registry.names())}) or run directories",
+        help=f"names ({', '.join(registry.names())}), committed policies "
+        f"({', '.join(registry.policy_names())}) or run directories",
     )
     p.add_argument("--speeds", type=checked(parse_speeds), default=d.speeds,
                    help="lo:hi:n or u1,u2,...")  # fmt: skip

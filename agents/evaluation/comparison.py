@@ -95,9 +95,14 @@ def trained_damper(run_dir: str) -> dict[str, Any]:
 
 
 def expand_controllers(names: list[str]) -> list[str]:
-    """``names`` with globs expanded and a folder of run directories replaced by them."""
+    """``names`` with committed policies' names replaced by their folders, globs expanded and
+    a folder of run directories replaced by them."""
     out: list[str] = []
     for name in names:
+        committed = registry.committed_policy(name)
+        if committed is not None:  # a committed policy by name: its folder, as the default lists it
+            out.append(str(committed))
+            continue
         if not registry.known(name) and any(ch in name for ch in "*?["):
             hits = sorted(glob.glob(name))
             if not hits:

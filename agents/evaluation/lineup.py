@@ -9,12 +9,10 @@ counterpart (``ControllerSpec.counterpart``) and the committed MR policies.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from .. import registry
 from ..control.policy import MODEL_FILE
 
-POLICY_DIR = Path(__file__).parents[1] / "policies"
+POLICY_DIR = registry.POLICY_DIR
 #: The committed trained policy that the main comparison includes.
 DEFAULT_POLICY = POLICY_DIR / "ppo-semi-active"
 #: The best semi-active policy (issue 17: residual PPO around groundhook-hybrid-scheduled).
