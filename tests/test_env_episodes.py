@@ -244,10 +244,12 @@ def test_runs_under_subproc_vec_env():
 def test_ppo_smoke_on_random_flow_speed():
     from stable_baselines3 import PPO
 
+    from agents.training.session import folderless_logger
     from vivenv.wrappers import RandomFlowSpeed
 
     env = RandomFlowSpeed(gym.make(ENV_ID, max_episode_steps=200), low=0.8, high=1.4)
     model = PPO("MlpPolicy", env, n_steps=512, batch_size=128, n_epochs=2, seed=0, device="cpu")
+    model.set_logger(folderless_logger())  # SB3's default makes a folder in the temp dir
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=2048)
     assert_all_parameters_changed(before, model)

@@ -170,9 +170,12 @@ def test_vector_env_agrees_with_single_envs_bit_for_bit() -> None:
 def test_sb3_multi_input_ppo_trains_on_it() -> None:
     from stable_baselines3 import PPO
 
+    from agents.training.session import folderless_logger
+
     venv = BeamTMDVecEnv(4, seed=0, privileged=True, warmup=1.0)
     model = PPO("MultiInputPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0,
                 device="cpu", policy_kwargs={"net_arch": [16]})  # fmt: skip
+    model.set_logger(folderless_logger())  # SB3's default makes a folder in the temp dir
     model.learn(256)
     assert model.num_timesteps == 256
     action, _ = model.predict(venv.reset(), deterministic=True)

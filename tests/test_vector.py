@@ -224,9 +224,12 @@ def test_sb3_wrappers_pickle_and_images():
 def test_ppo_smoke_on_batched_env():
     from stable_baselines3 import PPO
 
+    from agents.training.session import folderless_logger
+
     base = BeamTMDVecEnv(8, seed=0, flow_speed_range=(0.8, 1.4), max_episode_steps=200)
     venv = VecNormalize(VecMonitor(base))
     model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=2, seed=0, device="cpu")
+    model.set_logger(folderless_logger())  # SB3's default makes a folder in the temp dir
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.learn(total_timesteps=4096)
     assert_all_parameters_changed(before, model)

@@ -150,6 +150,22 @@ def _norm_kwargs(cfg: dict[str, Any], reward: bool = True) -> dict[str, Any]:
     return norm
 
 
+def folderless_logger(verbose: int = 0) -> Any:
+    """An SB3 logger that makes no folder and writes no file (stdout at ``verbose >= 1``).
+
+    SB3's own default, for a ``learn()`` without ``tensorboard_log``, is
+    ``logger.configure(None, ...)``, which makes an empty ``SB3-<date>``
+    folder in the system temp directory on every call; ``model.set_logger``
+    with this one instead leaves nothing behind.
+    """
+    import sys
+
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    formats = [HumanOutputFormat(sys.stdout)] if verbose >= 1 else []
+    return Logger(folder=None, output_formats=formats)
+
+
 class Session:
     """Environments and model of one run, built from the resolved ``cfg``; writes nothing.
 
@@ -193,6 +209,8 @@ class Session:
             self.env = ckpt.load_vecnormalize(checkpoint, base)
             self.model = ckpt.load(checkpoint, self.algo_cls, self.env)
             self.done = int(self.model.num_timesteps)
+        # A bare model.learn() (a benchmark's) writes nothing either; run() logs to <run>/tb.
+        self.model.set_logger(folderless_logger(self.model.verbose))
         ev = cfg.get("eval") or {}
         self.eval_speeds = [float(u) for u in ev.get("speeds") or []]
         self.eval_env = None
@@ -252,9 +270,15 @@ class Session:
         """
         run_dir = Path(run_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
+        from stable_baselines3.common.utils import configure_logger
+
         cfg, model = self.cfg, self.model
         total = int(cfg["total_timesteps"])
         model.tensorboard_log = str(run_dir / "tb")
+        # What learn() would configure itself from tensorboard_log, set here since the
+        # Session's folderless logger (a custom one) makes learn() keep what it finds.
+        model.set_logger(configure_logger(model.verbose, model.tensorboard_log, run_dir.name,
+                                          reset_num_timesteps=self.checkpoint is None))  # fmt: skip
         extra = {"total_timesteps": total, "algo": cfg["algo"], "seed": self.seed}
         target = None
         if self.eval_env is not None:  # the target of "reached the law" (before the clock)
