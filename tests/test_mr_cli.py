@@ -102,7 +102,11 @@ def _bad_cases(tmp_path: Path) -> list[tuple[list[str], str]]:
     negative = json.loads(good.read_text())
     negative["params"]["k0"] = -5.0
     (tmp_path / "negative.json").write_text(json.dumps(negative))
+    zero = [",".join([*r.split(",")[:4], "0"]) for r in rows]  # a disconnected load cell
+    offset = [",".join([*r.split(",")[:4], "12.5"]) for r in rows]
     files = {
+        "zero": write(tmp_path / "zero.csv", zero),
+        "offset": write(tmp_path / "offset.csv", offset),
         "missing": tmp_path / "absent.csv",
         "folder": tmp_path,
         "gzip": gz,
@@ -111,13 +115,20 @@ def _bad_cases(tmp_path: Path) -> list[tuple[list[str], str]]:
         "order": write(tmp_path / "order.csv", back),
         "short": write(tmp_path / "short.csv", rows[:200]),
     }
+    constant = r"record '.*{}.csv': the force channel \(force_N\) is constant, {} N at all \d+ "
     return [
+        ([str(files["zero"])], constant.format("zero", "0") + r"samples from 10.004 s"),
+        ([str(files["offset"])], constant.format("offset", "12.5")),
         ([str(files["missing"])], "cannot read record .*absent.csv.*No such file"),
         ([str(files["folder"])], "cannot read record"),
         ([str(files["gzip"])], "not a readable gzip file"),
         ([str(files["columns"])], r"no column\(s\) \['force_N'\]"),
-        ([str(files["nan"])], "force has 1 non-finite value.*sample 7"),
-        ([str(files["order"])], "time must increase strictly: sample 11"),
+        ([str(files["nan"])], r"force has 1 non-finite value.*sample 7 \(nan\)$"),
+        (
+            [str(files["order"])],
+            r"time must increase strictly: sample 11 \(\d+\.\d+ s\) "
+            r"does not follow \d+\.\d+ s$",
+        ),
         ([str(files["short"])], r"lasts 0.066\d* s, less than 0.1 s"),
         ([str(EXCERPT), "--window", "9:10.1"], "window 9:10.1 s must lie inside the record"),
         ([str(EXCERPT), "--window", "10.0:10.05"], "shorter than 0.1 s"),
@@ -147,6 +158,7 @@ def test_bad_inputs_exit_2_with_one_line_and_write_nothing(tmp_path, capsys):
             err = capsys.readouterr().err.strip()
             assert err.count("\n") == 0 and err.startswith("vivenv damper: error:"), err
             assert re.search(message, err), (message, err)
+            assert "np." not in err  # numbers, not numpy reprs
             assert not (out / "P.json").exists() and not (out / "replay_force.csv").exists()
             if command == "replay":
                 assert not out.exists()
@@ -163,3 +175,31 @@ def test_a_real_subprocess_exits_2_with_one_line(tmp_path):
                           cwd=Path(__file__).resolve().parents[1])  # fmt: skip
     assert proc.returncode == 2 and proc.stdout == ""
     assert proc.stderr.count("\n") == 1 and "cannot read record" in proc.stderr
+
+
+def test_a_constant_force_is_a_value_error_naming_the_channel_in_the_library_too():
+    from vivenv.physics import mr_identify, mr_replay
+
+    rows = [[float(v) for v in r.split(",")] for r in excerpt_rows()]
+    t, x, xd, v, _ = np.array(rows).T
+    rec = mr_replay.record_from_arrays(t, x / 100, v, np.zeros_like(t), xd / 100)
+    with pytest.raises(ValueError, match=r"^the force channel is constant, 0 N at all 600 samples "
+                                         r"scored: "):  # fmt: skip
+        mr_replay.score(np.ones(600), rec.f)
+    with pytest.raises(ValueError, match=r"^the force channel is constant, 0 N at all \d+ "
+                                         r"samples fitted"):  # fmt: skip
+        mr_identify.fit(rec, skip=0.02)
+    measured = np.linspace(-1.0, 1.0, 600)  # a force that varies is still scored
+    moving = mr_replay.score(0.5 * measured, measured)
+    assert moving["samples"] == 600 and moving["nrmse"] == pytest.approx(0.5)
+
+
+def test_fit_on_a_constant_force_prints_one_line_and_no_numpy_warning(tmp_path):
+    zero = write(
+        tmp_path / "zero.csv", [",".join([*r.split(",")[:4], "0"]) for r in excerpt_rows()]
+    )
+    proc = subprocess.run([sys.executable, "-m", "vivenv", "damper", "fit", str(zero),
+                           "--skip", "0.02", "--out", str(tmp_path / "P.json")],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2 and proc.stdout == "" and not (tmp_path / "P.json").exists()
+    assert proc.stderr.count("\n") == 1 and "force channel (force_N) is constant" in proc.stderr

@@ -112,6 +112,11 @@ def _load_record(args: argparse.Namespace):
     part = rec.window(t0, t1) if args.window is not None else rec
     if part.duration <= args.skip:
         raise ValueError(f"--skip {args.skip:g} s leaves nothing of the {part.duration:g} s used")
+    since = part.t[0] + args.skip  # before any replay or fit: the samples both score
+    try:
+        R.check_force_varies(part.f[part.t >= since], f"from {since:g} s", column=cols["force"])
+    except ValueError as err:
+        raise ValueError(f"record {str(args.file)!r}: {err}") from None
     return rec, part
 
 

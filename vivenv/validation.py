@@ -40,19 +40,25 @@ MAX_SPEEDS = 10_000
 MAX_FLOW_SPEED = 100.0
 
 
+def shown(value: Any) -> str:
+    """``repr(value)``, with a numpy scalar shown as its number (``0.01``, not
+    ``np.float64(0.01)``): what the messages quote."""
+    return repr(value.item() if isinstance(value, np.generic) else value)
+
+
 def real(name: str, value: Any) -> float:
     """``value`` as a finite float (TypeError for non-numbers and bools)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name} must be a real number, got {value!r}")
+        raise TypeError(f"{name} must be a real number, got {shown(value)}")
     v = float(value)
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise ValueError(f"{name} must be finite, got {shown(value)}")
     return v
 
 
 def _upper(name: str, v: float, value: Any, maximum: float | None) -> float:
     if maximum is not None and v > maximum:
-        raise ValueError(f"{name} must be <= {maximum:g}, got {value!r}")
+        raise ValueError(f"{name} must be <= {maximum:g}, got {shown(value)}")
     return v
 
 
@@ -60,7 +66,7 @@ def positive(name: str, value: Any, maximum: float | None = None) -> float:
     """A finite float ``> 0`` (and ``<= maximum`` if given)."""
     v = real(name, value)
     if v <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+        raise ValueError(f"{name} must be > 0, got {shown(value)}")
     return _upper(name, v, value, maximum)
 
 
@@ -68,7 +74,7 @@ def nonnegative(name: str, value: Any, maximum: float | None = None) -> float:
     """A finite float ``>= 0`` (and ``<= maximum`` if given)."""
     v = real(name, value)
     if v < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
+        raise ValueError(f"{name} must be >= 0, got {shown(value)}")
     return _upper(name, v, value, maximum)
 
 
@@ -80,33 +86,33 @@ def in_range(name: str, value: Any, low: float, high: float, *, open_low: bool =
     above = v >= high if open_high else v > high
     if below or above:
         lo, hi = ("(" if open_low else "["), (")" if open_high else "]")
-        raise ValueError(f"{name} must lie in {lo}{low:g}, {high:g}{hi}, got {value!r}")
+        raise ValueError(f"{name} must lie in {lo}{low:g}, {high:g}{hi}, got {shown(value)}")
     return v
 
 
 def integer(name: str, value: Any, minimum: int | None = None, maximum: int | None = None) -> int:
     """An ``int`` (numpy integers accepted, bools and floats not) within the bounds."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{name} must be an int, got {value!r}")
+        raise TypeError(f"{name} must be an int, got {shown(value)}")
     v = int(value)
     if minimum is not None and v < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+        raise ValueError(f"{name} must be >= {minimum}, got {shown(value)}")
     if maximum is not None and v > maximum:
-        raise ValueError(f"{name} must be <= {maximum}, got {value!r}")
+        raise ValueError(f"{name} must be <= {maximum}, got {shown(value)}")
     return v
 
 
 def boolean(name: str, value: Any) -> bool:
     """A ``bool`` (numpy bools accepted)."""
     if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be a bool, got {value!r}")
+        raise TypeError(f"{name} must be a bool, got {shown(value)}")
     return bool(value)
 
 
 def choice(name: str, value: Any, allowed: Sequence[str]) -> str:
     """One of the strings ``allowed``."""
     if not isinstance(value, str) or value not in allowed:
-        raise ValueError(f"{name} must be one of {tuple(allowed)}, got {value!r}")
+        raise ValueError(f"{name} must be one of {tuple(allowed)}, got {shown(value)}")
     return value
 
 
@@ -120,20 +126,20 @@ def flow_range(value: Any, name: str = "flow_speed_range") -> tuple[float, float
     try:
         low, high = value
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (low, high), got {value!r}") from None
+        raise ValueError(f"{name} must be a pair (low, high), got {shown(value)}") from None
     low = nonnegative(f"{name} low", low)
     high = nonnegative(f"{name} high", high)
     if high < low:
-        raise ValueError(f"{name} must have low <= high, got {value!r}")
+        raise ValueError(f"{name} must have low <= high, got {shown(value)}")
     return low, high
 
 
 def flow_values(value: Any, name: str = "flow_speed_values") -> tuple[float, ...]:
     """A non-empty sequence of flow speeds ``>= 0``."""
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ValueError(f"{name} must be a non-empty sequence, got {value!r}")
+        raise ValueError(f"{name} must be a non-empty sequence, got {shown(value)}")
     if len(value) == 0:
-        raise ValueError(f"{name} must be a non-empty sequence, got {value!r}")
+        raise ValueError(f"{name} must be a non-empty sequence, got {shown(value)}")
     return tuple(nonnegative(f"{name} entry", v) for v in value)
 
 

@@ -36,7 +36,16 @@ import numpy as np
 
 from .. import validation as V
 from .mr_params import MODELS, SPENCER_1997, MRDamperParams
-from .mr_replay import MAX_LAG, SKIP_S, Record, replay, score, shifted, substep_counts
+from .mr_replay import (
+    MAX_LAG,
+    SKIP_S,
+    Record,
+    check_force_varies,
+    replay,
+    score,
+    shifted,
+    substep_counts,
+)
 
 #: Parameters each model fits; the others (``A``, ``n``, ``v_max``) are held.
 FREE = {
@@ -117,6 +126,7 @@ class _Problem:
         self.mask = part.t >= part.t[0] + skip
         if np.count_nonzero(self.mask) < 2:
             raise ValueError(f"skip={skip!r} s leaves no samples of the window to fit")
+        check_force_varies(part.f[self.mask], "fitted")
         self.margin = margin
         self.scale = np.array([self._scale(n) for n in self.names] + [_LAG_SCALE] * len(
             self.free_lags))  # fmt: skip

@@ -101,20 +101,36 @@ def check_arrays(t, x, v, f, xd=None) -> tuple[np.ndarray, ...]:
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
             raise ValueError(f"{name} has {bad.size} non-finite value(s), the first at "
-                             f"sample {bad[0]} ({a[bad[0]]!r})")  # fmt: skip
+                             f"sample {bad[0]} ({V.shown(a[bad[0]])})")  # fmt: skip
     t = arrays[0]
     if t.size < 2:
         raise ValueError(f"the record needs at least 2 samples, got {t.size}")
     step = np.diff(t)
     if np.any(step <= 0.0):
         i = int(np.flatnonzero(step <= 0.0)[0])
-        raise ValueError(f"time must increase strictly: sample {i + 1} ({t[i + 1]!r} s) "
-                         f"does not follow {t[i]!r} s")  # fmt: skip
+        raise ValueError(f"time must increase strictly: sample {i + 1} ({V.shown(t[i + 1])} s) "
+                         f"does not follow {V.shown(t[i])} s")  # fmt: skip
     if t[-1] - t[0] < MIN_DURATION:
         raise ValueError(f"the record lasts {t[-1] - t[0]:g} s, less than {MIN_DURATION} s")
     if xd is None:
         arrays.append(np.gradient(arrays[1], t))
     return tuple(arrays)
+
+
+def check_force_varies(f: np.ndarray, where: str, column: str | None = None) -> None:
+    """ValueError (one line naming the force channel) if the force samples ``f`` are constant.
+
+    A constant force (a disconnected load cell records zeros) has no RMS or
+    variance to score a model against (NRMSE, correlation) and nothing to fit;
+    ``where`` says which samples (``"scored from 10 s"``), ``column`` names the
+    record's column.
+    """
+    f = np.asarray(f, dtype=np.float64)
+    if f.size and float(np.ptp(f)) == 0.0:
+        name = f"force channel ({column})" if column else "force channel"
+        raise ValueError(f"the {name} is constant, {f[0]:g} N at all {f.size} samples {where}: "
+                         f"scoring and fitting need a measured force that varies "
+                         f"(a disconnected load cell?)")  # fmt: skip
 
 
 def record_from_arrays(t, x, v, f, xd=None, **meta: str) -> Record:

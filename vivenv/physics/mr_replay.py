@@ -51,6 +51,7 @@ from .mr_record import (  # noqa: F401 (re-exported: the record is half of a rep
     TIME_GRIDS,
     Record,
     check_arrays,
+    check_force_varies,
     read_record,
     record_from_arrays,
     uniform_time,
@@ -184,6 +185,7 @@ def replay(
 def score(model: np.ndarray, measured: np.ndarray) -> dict[str, float | int]:
     """``nrmse`` (RMS error / RMS measured), ``peak_error_N`` (largest ``|error|``),
     ``correlation`` (Pearson), ``rms_error_N``, ``rms_measured_N`` and ``samples``."""
+    check_force_varies(measured, "scored")
     err = model - measured
     rms = float(np.sqrt(np.mean(measured**2)))
     return {
