@@ -43,6 +43,9 @@ def physics_fingerprint() -> str:
     h = hashlib.sha256()
     for kwargs in scenarios:
         venv = BeamTMDVecEnv(3, seed=7, flow_speed=speeds, warmup=2.0, **kwargs)
+        # In tiles, as the evaluation's batches step (the same bits as rows): a job that
+        # only evaluates then never compiles the row step for these three copies alone.
+        venv._batch.use_tiles()
         _hash_steps(h, venv, 60, ("damping", "force"))
     return h.hexdigest()
 

@@ -125,6 +125,15 @@ class BatchState:
     def n(self) -> int:
         return self.buf.X.shape[0]
 
+    def use_tiles(self, width: int = batch_soa.TILE_WIDTH) -> None:
+        """Step in structure-of-arrays tiles whatever the number of copies.
+
+        Bit for bit the row step (``tests/test_soa.py``); for a caller whose few
+        copies would otherwise compile the row step only for themselves (the
+        physics fingerprint, in a job whose batches all step in tiles).
+        """
+        self.soa, self.tiles = True, batch_soa.tile_workspaces(self.sim.asm, self.n, width)
+
     # ------------------------------------------------------------- episodes
     def reset_row(self, i: int, rng: np.random.Generator, options: dict | None) -> dict[str, Any]:
         """Draw and warm up a new episode of copy ``i``; write its observation; its info."""

@@ -160,8 +160,18 @@ class Assembled:
 
     @cached_property
     def kernel(self) -> KernelModel:
-        """The kernels' view of this system (``KernelModel``)."""
-        return kernel_model(self.modal, self.P, self.L, self.D1, self.wq, self.scalars)
+        """The kernels' view of this system (``KernelModel``).
+
+        Every array C-contiguous: numba compiles a kernel once per layout of
+        its arguments, and ``L`` (``phi_w.T / Nw``) is Fortran-ordered for a
+        distributed wake but both-contiguous, typed C, for the uniform one, so
+        every kernel compiled twice in one job (the fingerprint's uniform-wake
+        scenario). The same numbers, read in the same order: bit for bit the
+        same arithmetic, and the lift loop (``L[n, j]`` over ``j``) now runs
+        along memory.
+        """
+        L = np.ascontiguousarray(self.L)
+        return kernel_model(self.modal, self.P, L, self.D1, self.wq, self.scalars)
 
 
 def assemble(params: SystemParams) -> Assembled:
