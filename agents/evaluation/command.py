@@ -46,7 +46,8 @@ with on the nominal system; ``--retune`` adds the tuned baselines tuned on
 the evaluated condition itself, named ``NAME (oracle)``.
 ``--suite robustness`` runs the fixed conditions of ``agents.evaluation.suite``
 (``--quick``: a small version). ``--damper v1`` evaluates the semi-active
-laws on ``vivenv/BeamTMD-v1``'s damper (``c`` in [0.05, 18], log map; the
+laws on the wide damper of ``vivenv/BeamTMDWide-v0`` (formerly registered as
+``vivenv/BeamTMD-v1``, still an alias; ``c`` in [0.05, 18], log map; the
 suite's); a trained policy always runs on the damper it was trained with.
 ``--stiffness-passive`` runs the variable-spring controllers on the
 energy-feasible spring (``vivenv.envs.stiffness``), with their constants.
