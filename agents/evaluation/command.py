@@ -9,6 +9,13 @@ untracked ``runs/evaluate/main/``, named on the last line printed;
     python -m agents.evaluate --out results/main
     python -m agents.evaluate --controllers none best-passive runs/ppo_BeamTMD-v0_s0 \\
         --speeds 0.5:1.6:12 --episodes 2 --out runs/mine
+    python -m agents.evaluate -c groundhook-hybrid-scheduled best-semi-active
+
+A controller is a name of the table (``agents.registry``), the name of a
+committed policy (a folder of ``agents/policies/``: ``best-semi-active``,
+``ppo-kc``...; found from any working directory, and in an installed wheel)
+or a path to a run directory; a bare name is the table's or the committed
+policy's before it is a folder of the working directory (``./NAME`` for that).
 
 Per controller and speed: peak and RMS midspan amplitude over the steady
 part, maximum absorber stroke, damper energy, and the amplitude reduction
@@ -48,7 +55,8 @@ episodes and condition themselves, an oracle, named ``NAME (oracle)``
 tuned on the evaluated episodes (nominal plant).
 ``--suite robustness`` runs the fixed conditions of ``agents.evaluation.suite``
 (``--quick``: a small version). ``--damper v1`` evaluates the semi-active
-laws on ``vivenv/BeamTMD-v1``'s damper (``c`` in [0.05, 18], log map; the
+laws on the wide damper of ``vivenv/BeamTMDWide-v0`` (formerly registered as
+``vivenv/BeamTMD-v1``, still an alias; ``c`` in [0.05, 18], log map; the
 suite's); a trained policy always runs on the damper it was trained with.
 ``--stiffness-passive`` runs the variable-spring controllers on the
 energy-feasible spring (``vivenv.envs.stiffness``), with their constants.
@@ -191,7 +199,8 @@ def parse_args(argv: list[str] | None = None) -> EvaluateArgs:
         "-c",
         nargs="+",
         default=[],
-        help=f"names ({', '.join(registry.names())}) or run directories",
+        help=f"names ({', '.join(registry.names())}), committed policies "
+        f"({', '.join(registry.policy_names())}) or run directories",
     )
     p.add_argument("--speeds", type=checked(parse_speeds), default=d.speeds,
                    help="lo:hi:n or u1,u2,...")  # fmt: skip
