@@ -38,6 +38,8 @@ from .row_step import (  # noqa: F401  (re-exported: the kernel's names, as befo
     AX_K_ACTION,
     AX_K_CMD,
     AX_K_WORK,
+    AX_K_WORK_IN,
+    AX_K_WORK_OUT,
     AX_K_WORK_TOTAL,
     AX_MAX_STROKE,
     AX_POWER,
@@ -140,7 +142,7 @@ class BatchState:
         if cfg.control == "semi-active-kc":  # the device's own spring, as in the warm-up
             ka = S.stiffness_to_action(cfg, cfg.params.k)
             buf.aux[i, [AX_K_CMD, AX_STIFFNESS, AX_K_ACTION]] = ka, cfg.params.k, ka
-            buf.aux[i, [AX_K_WORK, AX_K_WORK_TOTAL]] = 0.0
+            buf.aux[i, [AX_K_WORK, AX_K_WORK_TOTAL, AX_K_WORK_IN, AX_K_WORK_OUT]] = 0.0
         self.steps[i] = 0
         self.started[i] = True
         measure_reset(i, a, c, F, u, *self.args)
@@ -274,6 +276,8 @@ class BatchState:
             info["stiffness"] = r[AX_STIFFNESS]
             info["stiffness_work"] = r[AX_K_WORK]
             info["stiffness_work_total"] = r[AX_K_WORK_TOTAL]
+            info["stiffness_work_in"] = r[AX_K_WORK_IN]
+            info["stiffness_work_out"] = r[AX_K_WORK_OUT]
         s = buf.status.item(i)
         if s != 0 and k > 0:
             info["termination_reason"] = REASONS.get(s, "diverged")

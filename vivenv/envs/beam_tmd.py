@@ -121,7 +121,12 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     always apply, a stiffening only as far as the energy earlier softenings
     took out pays for it, so ``stiffness_work_total <= 0`` after every step
     (``vivenv.envs.stiffness.feasible_spring``); False (default) is the ideal
-    spring, which may feed energy in.
+    spring, which may feed energy in. ``stiffness_recovery=eta`` (in [0, 1],
+    default 1, needs ``stiffness_passive=True``) keeps only ``eta`` of what a
+    softening releases: a softening credits the budget with ``eta`` times its
+    energy, a stiffening debits it fully, so the gross sums since the reset
+    ``info["stiffness_work_in"] <= eta * info["stiffness_work_out"]`` after
+    every step; with ``eta = 0`` the spring can only soften.
 
     ## Observation Space
 
@@ -322,6 +327,7 @@ class BeamTMDEnv(ActionMaps, gym.Env):
         device: str = "viscous",
         privileged: bool = False,
         stiffness_passive: bool = False,
+        stiffness_recovery: float = 1.0,
         mr_model: str | None = None,
         mr_params: Any = None,
     ) -> None:
@@ -337,6 +343,8 @@ class BeamTMDEnv(ActionMaps, gym.Env):
             self._settings["device"] = device
         if stiffness_passive is not False:  # likewise: the default settings are unchanged
             self._settings["stiffness_passive"] = stiffness_passive
+        if type(stiffness_recovery) not in (int, float) or stiffness_recovery != 1.0:  # likewise
+            self._settings["stiffness_recovery"] = stiffness_recovery
         if mr_model is not None or mr_params is not None:  # device="mr": the damper
             self._settings.update(mr_model=mr_model, mr_params=mr_params)
         cfg = _core.make_config(params=params, flow_speed=flow_speed, **self._settings)

@@ -143,6 +143,7 @@ class EnvConfig:
     k_rate: float | None = S.K_RATE
     device: str = "viscous"
     stiffness_passive: bool = False
+    stiffness_recovery: float = 1.0
     # device="mr": the damper in SI (``physics.mr_params.MRDamperParams``); None otherwise.
     mr_params: Any = None
 
@@ -235,6 +236,7 @@ def make_config(
     k_rate: float | None = S.K_RATE,
     device: str = "viscous",
     stiffness_passive: bool = False,
+    stiffness_recovery: float = 1.0,
     mr_model: str | None = None,
     mr_params: Any = None,
 ) -> EnvConfig:
@@ -262,6 +264,7 @@ def make_config(
     h_max = absorber_step_limit(p, c_top)
     kc = S.validate(k_min, k_max, stiffness_map, k_rate)
     stiffness_passive = S.check_passive(stiffness_passive, control)
+    stiffness_recovery = S.check_recovery(stiffness_recovery, stiffness_passive)
     if control == "semi-active-kc":
         h_k = S.spring_step_limit(p, max(kc[1], p.k), c_min, c_top)
         if h_k < h_max and isinstance(dt, (int, float)) and dt > STEP_LIMIT_MARGIN * h_k:
@@ -305,6 +308,7 @@ def make_config(
         k_rate=kc[3],
         device=device,
         stiffness_passive=stiffness_passive,
+        stiffness_recovery=stiffness_recovery,
         mr_params=mr_si,
     )
 

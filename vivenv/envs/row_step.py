@@ -72,6 +72,7 @@ STEP_CONFIG = np.dtype(
         ("k_step", np.float64),  # largest change per interval (inf: no rate limit)
         ("k_passive", np.float64),  # the spring of the other modes: params.k
         ("k_feasible", np.bool_),  # stiffness_passive: the spring never supplies net energy
+        ("k_recovery", np.float64),  # stiffness_recovery: share of a softening's energy kept
     ]
 )
 #: Columns of the per-row auxiliary output.
@@ -80,9 +81,12 @@ STEP_CONFIG = np.dtype(
 N_AUX = 11
 #: Columns of the variable spring: the commanded stiffness action (an input, written by
 #: the envs before a step), the applied spring and its action, the work of its change
-#: at the interval's start and that work summed since the reset. Zero in other modes.
-AX_K_CMD, AX_STIFFNESS, AX_K_ACTION, AX_K_WORK, AX_K_WORK_TOTAL = range(N_AUX, N_AUX + 5)
-N_AUX += 5
+#: at the interval's start and that work summed since the reset; its positive steps
+#: summed (the gross work in) and its negative steps' magnitudes summed (the gross work
+#: out), since the reset. Zero in other modes.
+(AX_K_CMD, AX_STIFFNESS, AX_K_ACTION, AX_K_WORK, AX_K_WORK_TOTAL, AX_K_WORK_IN,
+ AX_K_WORK_OUT) = range(N_AUX, N_AUX + 7)  # fmt: skip
+N_AUX += 7
 #: Row status codes besides 0 (ok) and n > 0 (diverged after sub-step n).
 STATUS_BAD_ACTION = -1
 STATUS_STROKE = -2
@@ -132,6 +136,7 @@ def step_config(cfg) -> np.ndarray:
     kc["k_step"] = S.k_step(cfg)
     kc["k_passive"] = cfg.params.k
     kc["k_feasible"] = cfg.stiffness_passive
+    kc["k_recovery"] = cfg.stiffness_recovery
     return kc
 
 
@@ -205,6 +210,7 @@ def _put(o, j, v):
 
 _damping_of_action = njit(cache=True)(A.damping_of_action)
 _feasible_spring = njit(cache=True)(S.feasible_spring)
+_lossy_spring = njit(cache=True)(S.lossy_spring)
 _action_of_damping = njit(cache=True)(A.action_of_damping)
 
 
@@ -223,7 +229,9 @@ def spring(b, k, buf):
     interval's start, at stroke ``s = aux[AX_STROKE]``, does the work
     ``0.5 (k_new - k_old) s**2`` on the absorber. With ``k_feasible``
     (``stiffness_passive``) a stiffening is cut to what the energy taken out
-    by earlier softenings pays for (``stiffness.feasible_spring``).
+    by earlier softenings pays for (``stiffness.feasible_spring``); with
+    ``k_recovery < 1`` (``stiffness_recovery``) for only that share of it
+    (``stiffness.lossy_spring``: ``AX_K_WORK_IN <= k_recovery * AX_K_WORK_OUT``).
     """
     if not k.var_k:
         return k.k_passive
@@ -234,7 +242,10 @@ def spring(b, k, buf):
     ks = min(max(target, prev - k.k_step), prev + k.k_step)
     s = r[AX_STROKE]
     if k.k_feasible and ks > prev:
-        ks = _feasible_spring(prev, ks, s, r[AX_K_WORK_TOTAL])
+        if k.k_recovery < 1.0:
+            ks = _lossy_spring(prev, ks, s, r[AX_K_WORK_IN], r[AX_K_WORK_OUT], k.k_recovery)
+        else:
+            ks = _feasible_spring(prev, ks, s, r[AX_K_WORK_TOTAL])
     if ks != target:
         ka = _action_of_damping(ks, k.k_min, k.k_max, k.k_log_map)
         ka = min(max(ka, -1.0), 1.0)
@@ -243,6 +254,10 @@ def spring(b, k, buf):
     r[AX_K_ACTION] = ka
     r[AX_K_WORK] = work
     r[AX_K_WORK_TOTAL] += work
+    if work > 0.0:
+        r[AX_K_WORK_IN] += work
+    elif work < 0.0:
+        r[AX_K_WORK_OUT] -= work
     return ks
 
 

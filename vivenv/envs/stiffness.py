@@ -37,6 +37,22 @@ extent the energy taken out by the episode's earlier softenings pays for it
 stays <= 0 after every step, exactly in floating point. A resetting /
 switching law (soften at the peak stroke, stiffen near the zero crossing)
 loses little to this rule; a law that stiffens at large stroke is cut.
+
+Recovery efficiency (``stiffness_recovery=eta`` in [0, 1], with
+``stiffness_passive=True``; default 1): the store keeps only ``eta`` of what
+a softening releases (a resetting device dumps it, ``eta = 0``; a
+regenerative one recovers a fraction). A softening credits the budget with
+``eta`` times the energy it takes out, a stiffening debits it fully, so the
+gross work in and out since the reset (``info["stiffness_work_in"]``,
+``info["stiffness_work_out"]``, the sums of the positive steps and of the
+negative steps' magnitudes) keep ``in <= eta * out`` after every step,
+exactly in floating point (``lossy_spring``). ``eta = 1`` is the rule above
+bit for bit (its running net sum <= 0 exactly; ``in <= out`` up to
+rounding). With ``eta = 0`` the budget stays empty: the spring can only
+soften (or change at a stroke of exactly zero, which costs nothing); a
+stiffening is possible only where an earlier softening at ``eta > 0`` has
+filled the budget, which within one environment (``eta`` fixed at
+construction, the sums reset with each episode) never happens.
 """
 
 from __future__ import annotations
@@ -57,6 +73,25 @@ K_MAX = 150.0
 K_RATE = 20.0
 #: Step-limit scan of ``spring_step_limit``: damping values between c_min and c_max.
 _N_DAMPING = 65
+
+
+def check_recovery(stiffness_recovery, stiffness_passive) -> float:
+    """Checked ``stiffness_recovery``: a number in [0, 1]; below 1 only with ``stiffness_passive``."""
+    if isinstance(stiffness_recovery, (bool, np.bool_)) or not isinstance(
+        stiffness_recovery, (int, float, np.integer, np.floating)
+    ):
+        raise TypeError(
+            f"stiffness_recovery must be a number in [0, 1], got {stiffness_recovery!r}"
+        )
+    eta = float(stiffness_recovery)
+    if not 0.0 <= eta <= 1.0:
+        raise ValueError(f"stiffness_recovery must be in [0, 1], got {stiffness_recovery!r}")
+    if eta != 1.0 and not stiffness_passive:
+        raise ValueError(
+            f"stiffness_recovery={stiffness_recovery!r} needs stiffness_passive=True (the "
+            f"energy-feasible spring); the ideal spring has no energy store"
+        )
+    return eta
 
 
 def check_passive(stiffness_passive, control) -> bool:
@@ -182,6 +217,30 @@ def feasible_spring(prev, ks, s, work_total):
         return prev
     cut = prev + (-2.0 * work_total / s2) * (1.0 - 1e-12)
     if cut < ks and 0.5 * (cut - prev) * s * s + work_total <= 0.0:
+        return cut
+    return prev
+
+
+def lossy_spring(prev, ks, s, work_in, work_out, eta):
+    """``feasible_spring`` for a store that keeps only ``eta`` (< 1) of each softening.
+
+    ``work_in`` / ``work_out`` (>= 0) are the gross spring work in and out
+    since the reset, with ``work_in <= eta * work_out``. Returns ``ks`` if its
+    work ``0.5 (ks - prev) s**2`` (computed as ``row_step.spring`` computes
+    it) keeps ``work_in + work <= eta * work_out``, else the spring that uses
+    the budget up to a ``1e-12`` margin, else ``prev``; checked, not assumed,
+    so the inequality holds exactly in floating point.
+    Compiled into the row step; plain floats in, a float out.
+    """
+    s2 = s * s
+    cap = eta * work_out
+    if work_in + 0.5 * (ks - prev) * s * s <= cap:
+        return ks
+    budget = cap - work_in
+    if s2 == 0.0 or not budget > 0.0:
+        return prev
+    cut = prev + (2.0 * budget / s2) * (1.0 - 1e-12)
+    if cut < ks and work_in + 0.5 * (cut - prev) * s * s <= cap:
         return cut
     return prev
 
