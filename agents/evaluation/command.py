@@ -42,7 +42,12 @@ the evaluated condition itself, named ``NAME (oracle)``.
 laws on ``vivenv/BeamTMD-v1``'s damper (``c`` in [0.05, 18], log map; the
 suite's); a trained policy always runs on the damper it was trained with.
 ``--stiffness-passive`` runs the variable-spring controllers on the
-energy-feasible spring (``vivenv.envs.stiffness``), with their constants.
+energy-feasible spring (``vivenv.envs.stiffness``), with their constants;
+``--set stiffness_recovery=ETA`` (in [0, 1]) gives every controller on that
+spring a store that keeps only ``ETA`` of what a softening releases (the
+ideal spring has no store and is unchanged). Every variable-spring
+controller reports the gross spring work in and out over the steady part
+(``spring_work_in`` >= 0, ``spring_work_out`` <= 0) beside the damper's energy.
 
 Statistics (``agents.evaluation.stats``): per controller, the interquartile mean of the
 per-episode RMS divided by the best passive design's on the same episode,
@@ -88,6 +93,7 @@ from .comparison import (
     load_controllers,
     run_all,
     settings_of,
+    stiffness_recovery_of,
 )
 from .conditions import parse_ramp, parse_set
 from .lineup import REF_BEST, default_controllers, wanted
@@ -330,11 +336,15 @@ def run(argv: list[str] | None = None) -> dict[str, Any]:
                          f"{one_line(err)}") from None  # fmt: skip
     t0 = time.perf_counter()
     cache = args.tuning_cache if args.tuning_cache is not None else user_cache()
+    eta = stiffness_recovery_of(args.sets)
     report = run_all(names, settings, cache, ready, retune=args.retune,
-                     stiffness_passive=args.stiffness_passive)  # fmt: skip
+                     stiffness_passive=args.stiffness_passive,
+                     stiffness_recovery=eta)  # fmt: skip
     report["settings"] = settings.to_dict()
     if args.stiffness_passive:
         report["settings"]["stiffness_passive"] = True
+    if eta != 1.0:
+        report["settings"]["stiffness_recovery"] = eta
     groups = {label: [ready[r].name for r in runs] for label, runs in group_runs(names).items()}
     report["statistics"] = report_statistics(report["controllers"], groups, args.baseline,
                                              args.seed)  # fmt: skip

@@ -26,7 +26,7 @@ from ..common.cli import UsageError, one_line
 from ..control.policy import CONFIG_FILE, MODEL_FILE, PolicyController, read_config
 from ..references.planning import plant_only
 from ..registry import make_controller
-from .conditions import MR_PARAMS, Condition
+from .conditions import MR_PARAMS, STIFFNESS_RECOVERY, Condition
 from .lineup import wanted
 from .report import control_class, summarise
 from .rollout import EvalSettings, rollout
@@ -157,12 +157,17 @@ def run_all(
     design: EvalSettings | None = None,
     tuned: dict[str, Any] | None = None,
     stiffness_passive: bool = False,
+    stiffness_recovery: float = 1.0,
 ) -> dict[str, Any]:
     """Evaluate every controller in ``names`` (plus the two ARR references).
 
     ``stiffness_passive``: every variable-spring controller (``control_class``
     "semi-active-kc") runs on the energy-feasible spring, with the constants
     (or weights) it has; the laws made for it run on it anyway.
+    ``stiffness_recovery``: every controller on the energy-feasible spring
+    keeps only this share of a softening's energy (``vivenv.envs.stiffness``;
+    1: the lossless store), with the design it has; the ideal spring has no
+    store and is unchanged.
 
     ``ready``: the output of ``load_controllers`` if the caller checked them already.
     The tuned baselines are tuned on ``design`` (default: ``settings`` under the
@@ -192,6 +197,9 @@ def run_all(
     if stiffness_passive:
         for c in (c for c in controllers if control_class(c) == "semi-active-kc"):
             c.env_kwargs = {**c.env_kwargs, "stiffness_passive": True}
+    if stiffness_recovery != 1.0:
+        for c in (c for c in controllers if c.env_kwargs.get("stiffness_passive")):
+            c.env_kwargs = {**c.env_kwargs, STIFFNESS_RECOVERY: stiffness_recovery}
     device = tuned_device()
     for c in controllers:
         params = c.env_kwargs.get("params")
@@ -213,10 +221,19 @@ def run_all(
     return out
 
 
+def stiffness_recovery_of(sets: Any) -> float:
+    """The ``--set stiffness_recovery=ETA`` of the command's ``sets`` (1 if absent); UsageError."""
+    given = [v for n, _, v in sets if n == STIFFNESS_RECOVERY]
+    if len(given) > 1:
+        raise UsageError(f"argument --set: {STIFFNESS_RECOVERY} given {len(given)} times")
+    return float(given[0]) if given else 1.0
+
+
 def settings_of(args: Any) -> EvalSettings:
     """The evaluation settings of the command's arguments (``EvaluateArgs``); UsageError."""
     damper = [v for n, _, v in args.sets if n == MR_PARAMS]
-    plant = tuple(s for s in args.sets if s[0] != MR_PARAMS)
+    plant = tuple(s for s in args.sets if s[0] not in (MR_PARAMS, STIFFNESS_RECOVERY))
+    stiffness_recovery_of(args.sets)  # given twice: fails here
     if damper and getattr(args, "device", "viscous") != "mr":
         raise UsageError(f"argument --set: {MR_PARAMS} needs --device mr")
     if len(damper) > 1:

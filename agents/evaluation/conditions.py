@@ -63,6 +63,9 @@ OPTION_FIELDS = {"wake": WAKE_MODELS, "nonlinearity": NONLINEARITIES}
 PLANT_FIELDS = (*NUMERIC_FIELDS, *OPTION_FIELDS)
 #: ``--set mr_params=FILE``: the MR damper (``EvalSettings.mr_params``), not a plant change.
 MR_PARAMS = "mr_params"
+#: ``--set stiffness_recovery=ETA``: the energy store of the feasible spring
+#: (``vivenv.envs.stiffness``), a device setting, not a plant change.
+STIFFNESS_RECOVERY = "stiffness_recovery"
 OPS = ("=", "x")
 
 
@@ -177,7 +180,8 @@ def _check(name: str, value: float, lo: float, hi: float) -> None:
 def parse_set(text: str) -> tuple[str, str, float | str]:
     """``NAME=VALUE`` or ``NAME=xFACTOR`` -> ``(name, op, value)``; ValueError if malformed.
 
-    ``wake=NAME`` and ``nonlinearity=NAME`` take one of their option names.
+    ``wake=NAME`` and ``nonlinearity=NAME`` take one of their option names;
+    ``stiffness_recovery=ETA`` a number in [0, 1] (a device setting).
     """
     name, sep, value = text.partition("=")
     name, value = name.strip(), value.strip()
@@ -185,6 +189,14 @@ def parse_set(text: str) -> tuple[str, str, float | str]:
         if not value:
             raise ValueError(f"{MR_PARAMS}: needs a parameter file or a packaged name")
         return name, "=", value
+    if sep and name == STIFFNESS_RECOVERY:
+        try:
+            eta = float(value)
+        except ValueError:
+            raise ValueError(f"{name}: not a number: {value!r}") from None
+        if not 0.0 <= eta <= 1.0:
+            raise ValueError(f"{name}: must be in [0, 1], got {value!r}")
+        return name, "=", eta
     if not sep or name not in PLANT_FIELDS:
         raise ValueError(f"expected NAME=VALUE or NAME=xFACTOR with NAME one of "
                          f"{', '.join(PLANT_FIELDS)}, got {text!r}")  # fmt: skip

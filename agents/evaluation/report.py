@@ -28,8 +28,9 @@ from .lineup import MR_POLICIES, REF_BEST, REF_NONE
 from .rollout import mean_rms, worst_rms
 
 CSV_FIELDS = ("controller", "u", "rms", "rms_std", "peak", "stroke", "energy", "power",
-              "supplied_energy", "arr_rms_vs_none", "arr_peak_vs_none", "arr_rms_vs_best_passive",
-              "arr_peak_vs_best_passive", "optimality_gap", "failed")  # fmt: skip
+              "supplied_energy", "spring_work_in", "spring_work_out", "arr_rms_vs_none",
+              "arr_peak_vs_none", "arr_rms_vs_best_passive", "arr_peak_vs_best_passive",
+              "optimality_gap", "failed")  # fmt: skip
 
 
 def arr(a0: float, a: float) -> float:
@@ -152,6 +153,15 @@ def summarise(
             "mean_force_rms": float(np.mean([r.get("force_rms", 0.0) for r in rows])),
             # net energy the device put in over the steady part (0 for a damper)
             "mean_supplied_energy": float(np.mean([r.get("supplied_energy", 0.0) for r in rows])),
+            # a variable spring's gross work in (>= 0) and out (<= 0) over the steady part
+            **(
+                {
+                    f"mean_{k}": float(np.mean([r[k] for r in rows]))
+                    for k in ("spring_work_in", "spring_work_out")
+                }
+                if rows and "spring_work_in" in rows[0]
+                else {}
+            ),
             "failed": int(sum(r["failed"] for r in rows)),
             "control": (classes or {}).get(name, "semi-active"),
             "controller": info[name],
@@ -240,7 +250,8 @@ def print_table(report: dict[str, Any]) -> None:
               "best reference's (semi-active only)")  # fmt: skip
     for col in ("controller", "mean RMS", "worst RMS", "speeds worse than none", "mean peak",
                 "ARR vs none %", "ARR vs best passive %", "gap", "max stroke", "damper energy",
-                "supplied energy", "RMS force", "failed"):  # fmt: skip
+                "supplied energy", "spring work in", "spring work out", "RMS force",
+                "failed"):  # fmt: skip
         if col == "controller":
             t.add_column(col, no_wrap=True)
         else:
@@ -253,9 +264,11 @@ def print_table(report: dict[str, Any]) -> None:
                   f"{e['mean_peak']:.5f}", f"{e['arr_vs_none']:.1f}",
                   f"{e['arr_vs_best_passive']:.1f}", gap, f"{e['max_stroke']:.4f}",
                   f"{e['mean_energy']:.3g}", f"{e.get('mean_supplied_energy', 0.0):.3g}",
+                  *(f"{e[k]:.3g}" if k in e else "-"
+                    for k in ("mean_spring_work_in", "mean_spring_work_out")),
                   f"{e['mean_force_rms']:.3g}",
                   f"{e['failed']}")  # fmt: skip
     console = Console()
     if not console.is_terminal:  # a log file: do not squeeze the table into 80 columns
-        console = Console(width=190)  # 13 columns: no header wraps
+        console = Console(width=215)  # 15 columns: no header wraps
     console.print(t)

@@ -118,13 +118,16 @@ class _Accumulator:
     power: np.ndarray = field(init=False)
     force_sq: np.ndarray = field(init=False)
     supplied: np.ndarray = field(init=False)
+    spring_in: np.ndarray = field(init=False)  # the variable spring's gross work in (>= 0)
+    spring_out: np.ndarray = field(init=False)  # and out (<= 0)
+    spring: bool = field(init=False, default=False)  # the controller has a variable spring
     last_stroke: np.ndarray = field(init=False)  # the stroke at the next interval's start
     count: np.ndarray = field(init=False)
     alive: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        for name in ("sumsq", "peak", "stroke", "power", "force_sq", "supplied", "last_stroke",
-                     "count"):  # fmt: skip
+        for name in ("sumsq", "peak", "stroke", "power", "force_sq", "supplied", "spring_in",
+                     "spring_out", "last_stroke", "count"):  # fmt: skip
             setattr(self, name, np.zeros(self.n))
         self.alive = np.ones(self.n, dtype=bool)
 
@@ -140,6 +143,11 @@ class _Accumulator:
         self.power += np.where(m, power, 0.0)
         self.force_sq += np.where(m, force * force, 0.0)
         self.supplied += np.where(m, supplied_energy(infos, self.last_stroke), 0.0)
+        if "stiffness_work" in infos[0]:
+            self.spring = True
+            work = np.array([i["stiffness_work"] for i in infos], dtype=float)
+            self.spring_in += np.where(m & (work > 0.0), work, 0.0)
+            self.spring_out += np.where(m & (work < 0.0), work, 0.0)
         self.last_stroke = np.array([i["stroke"] for i in infos], dtype=float)
         self.count += m
 
@@ -211,7 +219,12 @@ def rollout(
         passive devices), the active controllers' effort. ``supplied_energy``:
         the net energy the device put in over the steady part (``supplied_energy``;
         0 for dampers, the spring work of a variable spring, the actuator work
-        of active control; positive: energy in), mean over the episodes.
+        of active control; positive: energy in), mean over the episodes. A
+        variable-spring controller (``control="semi-active-kc"``) also has
+        ``spring_work_in`` and ``spring_work_out``: the sums of the spring
+        work's positive steps (>= 0) and of its negative steps (<= 0) over the
+        steady part, mean over the episodes; their sum is the spring's part of
+        ``supplied_energy``.
     """
     from vivenv.vector import BeamTMDVecEnv
 
@@ -277,6 +290,14 @@ def _rows(settings: EvalSettings, acc: _Accumulator, dt: float) -> list[dict[str
                 "power": float(power[s].mean()),
                 "force_rms": float(force_rms[s].mean()),
                 "supplied_energy": float(acc.supplied[s].mean()),
+                **(
+                    {
+                        "spring_work_in": float(acc.spring_in[s].mean()),
+                        "spring_work_out": float(acc.spring_out[s].mean()),
+                    }
+                    if acc.spring
+                    else {}
+                ),
                 "failed": int((~acc.alive[s]).sum()),
                 "rms_episodes": [
                     float(x) if a else math.inf for x, a in zip(rms[s], acc.alive[s], strict=True)

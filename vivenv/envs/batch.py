@@ -277,7 +277,7 @@ class BatchState:
             info["stiffness_work"] = r[AX_K_WORK]
             info["stiffness_work_total"] = r[AX_K_WORK_TOTAL]
             info["stiffness_work_in"] = r[AX_K_WORK_IN]
-            info["stiffness_work_out"] = r[AX_K_WORK_OUT]
+            info["stiffness_work_out"] = -r[AX_K_WORK_OUT]  # signed as stiffness_work
         s = buf.status.item(i)
         if s != 0 and k > 0:
             info["termination_reason"] = REASONS.get(s, "diverged")

@@ -125,8 +125,9 @@ class BeamTMDEnv(ActionMaps, gym.Env):
     default 1, needs ``stiffness_passive=True``) keeps only ``eta`` of what a
     softening releases: a softening credits the budget with ``eta`` times its
     energy, a stiffening debits it fully, so the gross sums since the reset
-    ``info["stiffness_work_in"] <= eta * info["stiffness_work_out"]`` after
-    every step; with ``eta = 0`` the spring can only soften.
+    ``info["stiffness_work_in"] <= -eta * info["stiffness_work_out"]`` (the
+    sums of the positive and of the negative ``stiffness_work``) after every
+    step; with ``eta = 0`` the spring can only soften.
 
     ## Observation Space
 

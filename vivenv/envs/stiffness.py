@@ -44,8 +44,8 @@ a softening releases (a resetting device dumps it, ``eta = 0``; a
 regenerative one recovers a fraction). A softening credits the budget with
 ``eta`` times the energy it takes out, a stiffening debits it fully, so the
 gross work in and out since the reset (``info["stiffness_work_in"]``,
-``info["stiffness_work_out"]``, the sums of the positive steps and of the
-negative steps' magnitudes) keep ``in <= eta * out`` after every step,
+``info["stiffness_work_out"]``: the sums of the positive steps and of the
+negative steps, in step order) keep ``in <= eta * |out|`` after every step,
 exactly in floating point (``lossy_spring``). ``eta = 1`` is the rule above
 bit for bit (its running net sum <= 0 exactly; ``in <= out`` up to
 rounding). With ``eta = 0`` the budget stays empty: the spring can only
@@ -76,7 +76,7 @@ _N_DAMPING = 65
 
 
 def check_recovery(stiffness_recovery, stiffness_passive) -> float:
-    """Checked ``stiffness_recovery``: a number in [0, 1]; below 1 only with ``stiffness_passive``."""
+    """Checked ``stiffness_recovery``: a number in [0, 1]; < 1 needs ``stiffness_passive``."""
     if isinstance(stiffness_recovery, (bool, np.bool_)) or not isinstance(
         stiffness_recovery, (int, float, np.integer, np.floating)
     ):
