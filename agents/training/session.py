@@ -360,6 +360,9 @@ def law_eval_return(cfg: dict[str, Any], speeds: list[float], seed: int) -> floa
     own = {k: v for k, v in cfg.items() if k not in drop}
     kwargs = {**(cfg.get("env_kwargs") or {}), **law.env_kwargs}
     kwargs.pop("privileged", None)
+    if kwargs.get("control") != "semi-active-kc":  # a damper law: the run's spring options
+        for key in ("stiffness_passive", "stiffness_recovery"):  # have no spring to act on
+            kwargs.pop(key, None)
     own["env_kwargs"] = kwargs
     venv = make_vec_env(own, len(speeds), seed, speeds)
     try:
