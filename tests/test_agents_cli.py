@@ -78,6 +78,15 @@ def files(tmp_path: Path) -> dict[str, Path]:
 
 
 TRAIN_USAGE = [
+    (
+        "-s env_kwargs.control=semi-active-kc env_kwargs.stiffness_passive=true "
+        "env_kwargs.stiffness_recovery=2",
+        "config entry env_kwargs: stiffness_recovery must be in \\[0, 1\\], got 2",
+    ),
+    (
+        "-s env_kwargs.control=semi-active-kc env_kwargs.stiffness_recovery=0.5",
+        "stiffness_recovery=0.5 needs stiffness_passive=True",
+    ),
     ("--seed -1", "argument --seed: must be >= 0, got '-1'"),
     ("--seed 1.5", "argument --seed: must be an int, got '1.5'"),
     ("--total-timesteps -5", "argument --total-timesteps: must be >= 1, got '-5'"),
@@ -141,6 +150,15 @@ TRAIN_USAGE = [
 
 
 EVALUATE_USAGE = [
+    (
+        "--set stiffness_recovery=1.5",
+        "argument --set: stiffness_recovery: must be in \\[0, 1\\], got '1.5'",
+    ),
+    ("--set stiffness_recovery=x", "argument --set: stiffness_recovery: not a number: 'x'"),
+    (
+        "--set stiffness_recovery=0.5 --set stiffness_recovery=0.2",
+        "argument --set: stiffness_recovery given 2 times",
+    ),
     ("--speeds 1e6", "argument --speeds: speeds must be finite and in \\[0, 100\\], got '1e6'"),
     ("--speeds abc", "argument --speeds: speeds must be 'lo:hi:n' or 'u1,u2,...', got 'abc'"),
     ("--speeds 1:2:0", "the count n must be >= 1"),
