@@ -27,6 +27,7 @@ EXPERIMENTS = (
     "variable_stiffness",
     "uncertainty",
     "reference_convergence",
+    "stiffness_recovery",
 )
 
 
