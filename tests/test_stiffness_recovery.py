@@ -192,3 +192,26 @@ def test_evaluate_set_is_a_device_setting_not_a_plant_change(tmp_path):
     assert stiffness_recovery_of(args.sets) == 0.5
     assert settings_of(args).condition.params == (("k", "x", 0.9),)
     assert stiffness_recovery_of(parse_args(["--out", str(tmp_path)]).sets) == 1.0
+
+
+def test_committed_lossy_store_policy_keeps_its_budget():
+    from agents import registry
+    from agents.evaluation.lineup import COMMITTED_POLICIES, POLICY_DIR
+
+    path = POLICY_DIR / "ppo-kc-passive-eta05"
+    assert path in COMMITTED_POLICIES
+    policy = registry.make_controller(str(path))
+    assert policy.env_kwargs["stiffness_passive"] is True
+    assert policy.env_kwargs["stiffness_recovery"] == 0.5
+    speeds = [0.7, 1.0, 1.4]
+    venv = BeamTMDVecEnv(3, seed=3, flow_speed=speeds, warmup=5.0, max_episode_steps=301,
+                         **policy.env_kwargs)  # fmt: skip
+    policy.bind(venv)
+    obs = venv.reset()
+    for _ in range(300):
+        obs, _, dones, infos = venv.step(policy.predict(obs, deterministic=True)[0])
+        assert not dones.any()
+        for i in infos:
+            assert i["stiffness_work_in"] <= 0.5 * -i["stiffness_work_out"]
+    venv.close()
+    assert max(i["stiffness_work_in"] for i in infos) > 0.0  # it does use the store

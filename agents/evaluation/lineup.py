@@ -26,6 +26,7 @@ COMMITTED_POLICIES = (
     POLICY_DIR / "ppo-active",
     POLICY_DIR / "ppo-kc",
     POLICY_DIR / "ppo-kc-passive",  # the energy-feasible spring (stiffness_passive=True)
+    POLICY_DIR / "ppo-kc-passive-eta05",  # the same with a lossy store (stiffness_recovery=0.5)
 )
 #: The committed policies trained on the MR damper (``--device mr``), and the viscous
 #: policy each is the counterpart of in the two-device table.
