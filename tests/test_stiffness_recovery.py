@@ -215,3 +215,14 @@ def test_committed_lossy_store_policy_keeps_its_budget():
             assert i["stiffness_work_in"] <= 0.5 * -i["stiffness_work_out"]
     venv.close()
     assert max(i["stiffness_work_in"] for i in infos) > 0.0  # it does use the store
+
+
+def test_the_lossless_store_leaves_the_reference_cache_keys_as_they_were():
+    # the committed reference histories were keyed before the option existed
+    from agents.references.cache import _env_key
+    from agents.references.planning import config_kwargs
+
+    key = _env_key(config_kwargs(C.make_config(**FEAS)))
+    assert "stiffness_recovery" not in key and key["stiffness_passive"] is True
+    lossy = _env_key(config_kwargs(C.make_config(**FEAS, stiffness_recovery=0.5)))
+    assert lossy == {**key, "stiffness_recovery": 0.5}

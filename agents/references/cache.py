@@ -69,7 +69,8 @@ def states_digest(states: list[dict[str, Any]]) -> str:
 #: Env options added after histories were cached, at the value that leaves the plant as it was:
 #: an env at that value is the env the entry was computed on, so the key leaves them out
 #: (the committed histories stay valid; any other value is part of the key).
-NEUTRAL_ENV_OPTIONS = {"stiffness_passive": False, "mr_params": None, "mr_model": None}
+NEUTRAL_ENV_OPTIONS = {"stiffness_passive": False, "stiffness_recovery": 1.0, "mr_params": None,
+                       "mr_model": None}  # fmt: skip
 
 
 def _env_key(env: dict[str, Any]) -> dict[str, Any]:
