@@ -28,6 +28,7 @@ EXPERIMENTS = (
     "uncertainty",
     "reference_convergence",
     "adjoint_convergence",
+    "stiffness_recovery",
 )
 
 
