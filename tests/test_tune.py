@@ -26,6 +26,9 @@ def zoo_train(algo: str, log: Path, steps: int, *hyperparams: str) -> Path:
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", "vivenv/BeamTMD-v0",
            "--gym-packages", "vivenv", "--conf-file", str(ZOO / f"{algo}.yml"), "-n", str(steps),
            "--log-folder", str(log), "--seed", "0", "--eval-freq", "-1", "--vec-env", "dummy",
+           # a tensorboard folder of its own: without one SB3's logger makes SB3-<date>
+           # in the system temp directory
+           "--tensorboard-log", str(log / "tb"),
            "--hyperparams", *hyperparams]  # fmt: skip
     done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
