@@ -136,6 +136,9 @@ def plot(run: Run, trail: list[dict], per_episode: list[dict], base: str | None)
             ax.plot([r["evaluations"] for r in sel], [r["rms"] / ref for r in sel],
                     f"C{ep}-", lw=1.3, label=f"episode {ep}")  # fmt: skip
         ax.axhline(1.0, color="0.6", lw=0.8)
+        lo = min(min(line.get_ydata()) for line in ax.get_lines()[:-1])
+        ax.set_ylim(min(lo, 0.99) - 0.002, 1.002)  # flat panels stay readable: no 1e-12 offsets
+        ax.ticklabel_format(axis="y", useOffset=False)
         ax.set(title=f"u = {u:g}", xlabel="evaluations (all starts)",
                ylabel=f"RMS / {base or 'first'}'s")  # fmt: skip
         ax.grid(True, alpha=0.3)
