@@ -139,7 +139,8 @@ def test_gymnax_api_vmap_over_flow_speeds_truncation_and_bad_settings():
     act, obs_sp = env.action_space(), env.observation_space(env.default_params)
     assert act.shape == (1,) and act.dtype == jnp.float32 and (act.low, act.high) == (-1.0, 1.0)
     assert obs_sp.shape == (6,) and obs_sp.dtype == jnp.float32
-    assert float(obs_sp.low[5]) == -1.0 and np.isinf(float(obs_sp.high[0]))
+    # the Gymnasium env's bounds (float32's largest value on the physical channels)
+    assert float(obs_sp.low[5]) == -1.0 and float(obs_sp.high[0]) == np.finfo(np.float32).max
     p = env.default_params
     assert p.max_steps_in_episode == 4 and p.flow_speed == 1.0 and np.isnan(p.flow_speed_low)
     # three copies: u = 0.6, u = 1.4, and u drawn from [1.2, 1.3] at each reset
