@@ -16,8 +16,8 @@ the branch taken (``docs/design.md``, "The differentiable twin"):
 
 - the frozen level ``round(S / S_tol)`` is computed from the state and held
   under ``stop_gradient``: the block coefficients are a constant of the
-  sub-step (the numba step caches them per level; the twin recomputes them,
-  the same function of the same level);
+  sub-step (the numba step caches them per level; the twin reads them from a
+  table of every level, made once with the same functions);
 - the Taylor-or-recursion choice of the phi-functions (``|z| < 0.2``) and the
   split of nearly equal eigenvalues are branches of those constant
   coefficients;
@@ -40,6 +40,7 @@ from ..physics.model import (
     M_OMEGA_SQ,
     M_PHI_MID,
     M_PHI_TMD,
+    NL_CODES,
     S_BETA,
     S_CD,
     S_CL,
@@ -152,7 +153,7 @@ def step_spec(cfg) -> StepSpec:
     return StepSpec(
         n_modes=p.n_modes,
         n_wake=1 if p.wake == "uniform" else p.n_wake,
-        nl={"none": 0, "local": 1, "stretching": 2}[p.nonlinearity],
+        nl=NL_CODES[p.nonlinearity],
         tmd=p.absorber == "tmd",
         n_sub=int(cfg.n_sub),
         dt=float(cfg.dt),
@@ -409,8 +410,3 @@ def rollout(tm: TwinModel, spec: StepSpec, x0, u, actions, checkpoint: bool = Tr
     if checkpoint:
         body = jax.checkpoint(body)
     return jax.lax.scan(body, x0, actions)
-
-
-def as_numpy(tm: TwinModel) -> dict[str, np.ndarray]:
-    """The model's arrays as numpy (for checks against ``physics.model.assemble``)."""
-    return {k: np.asarray(v) for k, v in tm._asdict().items()}
