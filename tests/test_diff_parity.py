@@ -98,5 +98,6 @@ def test_sensors_are_the_env_observation():
     st = venv.get_state(0)
     spec = D.step_spec(venv.config)
     tm = D.twin_model(venv.config.params, spec)
-    s = np.asarray(T.sensors(tm, spec, st["x"], st["flow_speed"], st["action"]))
+    c = T.damping_of_action(spec, st["action"])
+    s = np.asarray(T.sensors(tm, spec, st["x"], st["flow_speed"], c))
     np.testing.assert_allclose(s / venv.obs_scale[:5], obs[0, :5], rtol=1e-6)

@@ -59,7 +59,7 @@ from gymnax.environments import environment, spaces
 from .. import validation as V
 from ..envs import config as C
 from ..envs.row_step import AX_ACTION, AX_DAMPING, MAX_COST, N_AUX
-from ..physics.model import M_PHI_MID, M_PHI_TMD, assemble
+from ..physics.model import M_PHI_MID, assemble
 from . import twin as T
 
 #: Largest finite float32: an observation entry beyond it marks a divergence.
@@ -392,18 +392,8 @@ class BeamTMDGymnax(environment.Environment):
     # ------------------------------------------------------------- measurement
     def _measure(self, x, u, c, a):
         """The observation in float64 (``row_step.measure_row``) and whether it fits float32."""
-        tm, spec = self.model, self.spec
-        N = spec.n_modes
-        zero = jnp.zeros(N)
-        _, acc = T.explicit_rhs(tm, spec, x, u, c, 0.0, zero, zero)
-        phi_m, phi_d = tm.modal[M_PHI_MID], tm.modal[M_PHI_TMD]
-        y, v = x[:N], x[N : 2 * N]
-        if spec.tmd:
-            st, sr = x[2 * N] - phi_d @ y, x[2 * N + 1] - phi_d @ v
-        else:
-            st = sr = jnp.zeros(())
         s = self._inv_scale
-        parts = [jnp.stack([phi_m @ y, phi_m @ v, phi_m @ acc, st, sr]) * s[:5], a[None]]
+        parts = [T.sensors(self.model, self.spec, x, u, c) * s[:5], a[None]]
         j = 6
         if self.config.observation == "full":
             parts.append(x * s[j : j + self.n_state])

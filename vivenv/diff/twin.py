@@ -377,13 +377,12 @@ def interval(tm: TwinModel, spec: StepSpec, x, u, a):
     return x, Interval(eta, m2 / spec.n_sub, pw / spec.n_sub, finite)
 
 
-def sensors(tm: TwinModel, spec: StepSpec, x, u, a):
-    """``(eta, eta_dot, eta_ddot, stroke, stroke_rate)`` at ``x`` with the damping of ``a``.
+def sensors(tm: TwinModel, spec: StepSpec, x, u, c):
+    """``(eta, eta_dot, eta_ddot, stroke, stroke_rate)`` at ``x`` with the damping ``c`` held.
 
     ``row_step.measure_row``: ``eta_ddot`` is the exact acceleration ``f(x)``.
     """
     N = spec.n_modes
-    c = damping_of_action(spec, a)
     zero = jnp.zeros(N)
     _, acc = explicit_rhs(tm, spec, x, u, c, 0.0, zero, zero)
     phi_m, phi_d = tm.modal[M_PHI_MID], tm.modal[M_PHI_TMD]
