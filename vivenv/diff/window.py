@@ -84,8 +84,7 @@ def _actions(actions: Any, n_copies: int, single: bool) -> tuple[np.ndarray, tup
         ok = a.ndim == 1 or (a.ndim == 2 and shape[1] == 1)
         want = "(n,) or (n, 1)"
     else:
-        ok = a.ndim == 2 and shape[0] == n_copies or (a.ndim == 3 and a.shape[2] == 1)
-        ok = ok and shape[0] == n_copies
+        ok = shape[:1] == (n_copies,) and (a.ndim == 2 or (a.ndim == 3 and shape[2] == 1))
         want = f"({n_copies}, n)"
     if not ok or a.size == 0:
         raise ValueError(f"actions must have shape {want}, got {shape}")
@@ -139,24 +138,28 @@ def window_cost(venv: Any, i: Any, actions: Any, skip: int = 0, grad: bool = Tru
     cfgs = [_copy_config(venv, j) for j in idx]
     if any(c != cfgs[0] for c in cfgs[1:]):
         raise ValueError("i must name copies of one plant (per-copy plants are not batched)")
-    spec = step_spec(cfgs[0])
-    tm = _model(cfgs[0].params, spec)
-    x0 = jnp.asarray(np.stack([s["x"] for s in states]))
-    u = jnp.asarray([float(s["flow_speed"]) for s in states])
-    aj = jnp.asarray(a)
-    if grad:
-        cost, ok, g = _value_and_grad(tm, spec, x0, u, aj, int(skip))
-    else:
-        cost, ok = _value(tm, spec, x0, u, aj, int(skip))
-        g = None
-    ok = np.asarray(ok)
+    x0 = np.stack([s["x"] for s in states])
+    u = np.array([float(s["flow_speed"]) for s in states])
+    cost, g, ok = _evaluate(cfgs[0], x0, u, a, int(skip), bool(grad))
     if not ok.all():
         bad = [idx[k] for k in np.flatnonzero(~ok)]
         raise SimulationDiverged(f"the action history makes copy {bad[0]}'s state non-finite")
-    cost = np.asarray(cost)
     if g is not None:
-        g = np.asarray(g).reshape(shape)
+        g = g.reshape(shape)
     return (float(cost[0]) if single else cost), g
+
+
+def _evaluate(cfg, x0, u, a, skip: int, grad: bool):
+    """The compiled cost (and gradient) of every row: ``(cost, grad or None, finite)``."""
+    spec = step_spec(cfg)
+    tm = _model(cfg.params, spec)
+    args = (tm, spec, jnp.asarray(x0), jnp.asarray(u), jnp.asarray(a), skip)
+    if grad:
+        cost, ok, g = _value_and_grad(*args)
+        g = np.asarray(g)
+    else:
+        (cost, ok), g = _value(*args), None
+    return np.asarray(cost), g, np.asarray(ok)
 
 
 #: Batch sizes ``batch_cost`` compiles for (a batch is padded up to the next; past the
@@ -182,16 +185,8 @@ def batch_cost(cfg, x0, u, actions, skip: int, grad: bool = True):
         x0 = np.concatenate([x0, np.repeat(x0[:1], pad, 0)])
         u = np.concatenate([u, np.repeat(u[:1], pad)])
         a = np.concatenate([a, np.repeat(a[:1], pad, 0)])
-    spec = step_spec(cfg)
-    tm = _model(cfg.params, spec)
-    if grad:
-        cost, ok, g = _value_and_grad(tm, spec, jnp.asarray(x0), jnp.asarray(u), jnp.asarray(a),
-                                      int(skip))  # fmt: skip
-        g = np.asarray(g)[:Q]
-    else:
-        cost, ok = _value(tm, spec, jnp.asarray(x0), jnp.asarray(u), jnp.asarray(a), int(skip))
-        g = None
-    return np.asarray(cost)[:Q], g, np.asarray(ok)[:Q]
+    cost, g, ok = _evaluate(cfg, x0, u, a, int(skip), grad)
+    return cost[:Q], (None if g is None else g[:Q]), ok[:Q]
 
 
 def _copy_config(venv: Any, j: int):
