@@ -111,11 +111,6 @@ class EnvParams(environment.EnvParams):
     flow_speed_high: float = math.nan
 
 
-@functools.lru_cache(maxsize=16)
-def _model(params, spec: T.StepSpec) -> T.TwinModel:
-    return T.twin_model(params, spec)
-
-
 def _config(kwargs: dict[str, Any]) -> C.EnvConfig:
     """``make_config`` of the env keyword arguments, refusing what the twin does not model."""
     allowed = set(inspect.signature(C.make_config).parameters)
@@ -193,7 +188,7 @@ class BeamTMDGymnax(environment.Environment):
         self.flow_speed_range = None if flow_speed_range is None else V.flow_range(flow_speed_range)
         self.max_episode_steps = V.integer("max_episode_steps", max_episode_steps, 1)
         self.spec = T.step_spec(cfg)
-        self.model = _model(cfg.params, self.spec)
+        self.model = T.twin_model(cfg.params, self.spec)
         asm = assemble(cfg.params)
         self.n_state = asm.n_state
         self._sl_q, self._sl_qd = asm.sl_q, asm.sl_qd

@@ -27,6 +27,7 @@ the branch taken (``docs/design.md``, "The differentiable twin"):
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -120,8 +121,12 @@ class StepSpec(NamedTuple):
     S_tol: float
 
 
+@functools.lru_cache(maxsize=16)
 def twin_model(params, spec: StepSpec) -> TwinModel:
-    """The ``TwinModel`` of ``params`` (a ``SystemParams``) for the step of ``spec``."""
+    """The ``TwinModel`` of ``params`` (a ``SystemParams``) for the step of ``spec``.
+
+    Cached per ``(params, spec)``: the level table is made once per system and step.
+    """
     asm = assemble(params)
     modal, P, L, D1, wq, sc = (jnp.asarray(a, dtype=jnp.float64) for a in
                                (asm.modal, asm.P, asm.L, asm.D1, asm.wq, asm.scalars))  # fmt: skip

@@ -40,11 +40,6 @@ def _value_and_grad(tm, spec, x0, u, actions, skip):
     return cost, ok, g
 
 
-@functools.lru_cache(maxsize=16)
-def _model(params, spec: StepSpec) -> TwinModel:
-    return twin_model(params, spec)
-
-
 def _check_env(venv: Any):
     cfg = getattr(venv, "config", None)
     if cfg is None or not hasattr(venv, "get_state"):
@@ -152,7 +147,7 @@ def window_cost(venv: Any, i: Any, actions: Any, skip: int = 0, grad: bool = Tru
 def _evaluate(cfg, x0, u, a, skip: int, grad: bool):
     """The compiled cost (and gradient) of every row: ``(cost, grad or None, finite)``."""
     spec = step_spec(cfg)
-    tm = _model(cfg.params, spec)
+    tm = twin_model(cfg.params, spec)
     args = (tm, spec, jnp.asarray(x0), jnp.asarray(u), jnp.asarray(a), skip)
     if grad:
         cost, ok, g = _value_and_grad(*args)
